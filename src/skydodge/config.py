@@ -1,0 +1,89 @@
+"""Validated configuration: pydantic models in, TOML files in and out.
+
+Each part of skydodge owns the pydantic model of its own settings (the camera in
+``sim/camera.py``, the airframe in ``sim/ownship.py`` …) so that a reader finds a setting next to
+the code that uses it. This module holds what they share: the strict base class, and TOML I/O
+that turns a bad file into a :class:`~skydodge.errors.ConfigError` naming the file and the field.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import tomllib
+from pathlib import Path
+from typing import TypeVar
+
+import tomli_w
+from pydantic import BaseModel, ConfigDict, ValidationError
+
+from skydodge.errors import ConfigError
+
+
+class StrictModel(BaseModel):
+    """Base of every config model: unknown keys are errors (a typo must not pass silently) and
+    instances are immutable, so a config shared between envs cannot drift."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+Model = TypeVar("Model", bound=BaseModel)
+
+
+def describe_validation_error(error: ValidationError, source: str) -> str:
+    """One readable line per invalid field, prefixed by where the data came from."""
+    lines = [f"invalid {error.title} in {source}:"]
+    for item in error.errors():
+        field = ".".join(str(part) for part in item["loc"]) or "(root)"
+        lines.append(f"  {field}: {item['msg']} (got {item.get('input')!r})")
+    return "\n".join(lines)
+
+
+def validate(model: type[Model], data: object, source: str) -> Model:
+    """``model.model_validate(data)`` with a :class:`ConfigError` that names ``source``."""
+    try:
+        return model.model_validate(data)
+    except ValidationError as error:
+        raise ConfigError(describe_validation_error(error, source)) from None
+
+
+def load_toml(model: type[Model], path: str | os.PathLike) -> Model:
+    """Read and validate a TOML file; missing, unreadable or invalid files raise ConfigError."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigError(f"config file not found: {path}") from None
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as error:
+        raise ConfigError(f"cannot read config file {path}: {error}") from None
+    return validate(model, data, str(path))
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
+    """Write ``data`` to ``path`` so that readers see the old file or the new one, never half.
+
+    The bytes go to a temporary file in the same directory, are flushed to disk, and the file
+    is renamed over the target (an atomic operation on POSIX and Windows).
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(handle, "wb") as file:
+            file.write(data)
+            file.flush()
+            os.fsync(file.fileno())
+        os.replace(temporary, path)
+    except BaseException:
+        Path(temporary).unlink(missing_ok=True)
+        raise
+
+
+def atomic_write_text(path: str | os.PathLike, text: str) -> None:
+    """Text version of :func:`atomic_write_bytes` (UTF-8)."""
+    atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def save_toml(config: BaseModel, path: str | os.PathLike) -> None:
+    """Write a config model as TOML, atomically."""
+    atomic_write_text(path, tomli_w.dumps(config.model_dump(mode="json", exclude_none=True)))
