@@ -151,6 +151,16 @@ class KinematicOwnship(OwnshipModel):
             airspeed=airspeed,
         )
 
+    def reset_rows(self, rows: np.ndarray, position: np.ndarray, heading: np.ndarray,
+                   airspeed: np.ndarray) -> None:
+        """Restart only the aircraft at ``rows`` (the vector env's autoreset), keeping the rest."""
+        fresh = KinematicOwnship(self.config)
+        fresh.reset(position, heading, airspeed)
+        for name, value in vars(fresh.state).items():
+            getattr(self.state, name)[rows] = value
+        self._altitude_ref[rows] = fresh._altitude_ref
+        self._airspeed_ref[rows] = fresh._airspeed_ref
+
     def step(self, heading_ref: np.ndarray, bank_ref: np.ndarray, duration: float) -> None:
         substeps = max(1, round(duration / self.config.substep))
         dt = duration / substeps

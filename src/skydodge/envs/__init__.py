@@ -1,0 +1,1 @@
+"""Gymnasium environments (registered when ``skydodge`` is imported)."""

@@ -1,0 +1,315 @@
+"""Gymnasium environments for learning to avoid a flying obstacle.
+
+``skydodge/Avoid-v0`` observes the true obstacle state; ``skydodge/AvoidVision-v0`` observes the
+camera frame. Both fly one encounter per episode (drawn from a suite or from the Monte Carlo
+generator) and share the reward, termination and action of :class:`AvoidTask`, the batched core
+that the vector env (``vector.py``) runs for many encounters at once.
+
+Action
+    ``a ∈ [−1, 1]²`` mapped to the method's ``(ψ_ref, φ_ref)``:
+    ``ψ_ref = ψ_mission + a₀ · Δψ_max`` (the heading reference, relative to the heading the
+    encounter started on) and ``φ_ref = ½ (a₁ + 1) · φ_max`` (the bank the autopilot may use to
+    get there; see ``sim/ownship.py``). ``a = (0, ·)`` flies straight on: the unequipped aircraft.
+
+Observation of ``Avoid-v0`` (float32, 9 values)
+    ``ū = u / (w/2)``, ``v̄ = v / (h/2)``, ``Õ = ln(1 + O) / ln(1 + w·h)``: the obstacle state
+    normalised to [−1, 1], [−1, 1], [0, 1]; their rates ``dū/dt``, ``dv̄/dt`` (per second), the
+    looming rate ``d ln(1+O)/dt`` (per second, the monocular cue for closing speed, ≈ 2/τ), a
+    visibility flag, the ownship's bank ``φ/φ_max`` and heading offset ``(ψ − ψ_mission)/π``.
+    Rates are differences over one frame, clipped to ±3. When the obstacle is out of view its
+    state is the method's goal state: ``(ū, v̄)`` at the image margin where it was last seen,
+    ``Õ = 0``, rates zero.
+
+Reward (per frame), from the obstacle's image state as the method does
+    ``r = k_m (m_t − m_{t−1}) − k_O (Õ_t − Õ_{t−1}) − k_e (φ/φ_max)² + R_goal·goal − R_nmac·nmac``
+    where ``m = max(|ū|, |v̄|)`` is how close the obstacle is to the image margin (1 at the margin):
+    moving it toward the margin and shrinking it are rewarded, bank costs a little, reaching the
+    goal earns ``R_goal`` and a near mid-air collision (or a collision) costs ``R_nmac``.
+
+Termination
+    *goal*: the obstacle has been seen, is out of view, and the range is opening (it left the
+    image at the margin and is receding); *NMAC or collision*; truncation when the encounter's
+    scheduled time is over.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from pydantic import Field
+
+from skydodge.config import StrictModel
+from skydodge.errors import EnvError
+from skydodge.geometry import wrap_angle
+from skydodge.sim.camera import CameraConfig, PinholeCamera
+from skydodge.sim.encounters import (
+    EncounterSpec,
+    EncounterSuite,
+    GeneratorConfig,
+    draw_encounter,
+    resolve_suite,
+)
+from skydodge.sim.ownship import AirframeConfig, KinematicOwnship, OwnshipModel
+from skydodge.sim.render import RenderConfig, Renderer
+from skydodge.sim.world import EncounterWorld
+
+RATE_LIMIT = 3.0
+STATE_FEATURES = ("u", "v", "size", "u_rate", "v_rate", "looming", "visible", "bank", "heading")
+
+
+class RewardConfig(StrictModel):
+    margin_gain: float = Field(1.0, ge=0, description="k_m")
+    size_gain: float = Field(1.0, ge=0, description="k_O")
+    effort_gain: float = Field(0.01, ge=0, description="k_e, per frame")
+    goal_reward: float = Field(1.0, ge=0, description="R_goal")
+    nmac_penalty: float = Field(10.0, ge=0, description="R_nmac")
+
+
+class EnvConfig(StrictModel):
+    """Everything an avoidance environment needs; validated at the edge."""
+
+    frame_rate_hz: float = Field(10.0, gt=0, le=100)
+    max_heading_change_deg: float = Field(90.0, gt=0, le=180, description="Δψ_max")
+    backend: Literal["kinematic", "jsbsim"] = "kinematic"
+    suite: str | None = Field(None, description="named suite or suite file; None: random draws")
+    camera: CameraConfig = Field(default_factory=CameraConfig)
+    airframe: AirframeConfig = Field(default_factory=AirframeConfig)
+    render: RenderConfig = Field(default_factory=RenderConfig)
+    reward: RewardConfig = Field(default_factory=RewardConfig)
+    generator: GeneratorConfig = Field(default_factory=GeneratorConfig)
+
+    @property
+    def dt(self) -> float:
+        return 1.0 / self.frame_rate_hz
+
+
+def make_ownship(config: EnvConfig) -> OwnshipModel:
+    if config.backend == "jsbsim":
+        from skydodge.sim.jsbsim_ownship import JSBSimOwnship  # JSBSim loads only when asked
+
+        return JSBSimOwnship(config.airframe)
+    return KinematicOwnship(config.airframe)
+
+
+class AvoidTask:
+    """The batched task: actions → references, reward, termination, state observation."""
+
+    def __init__(self, config: EnvConfig, num: int = 1) -> None:
+        if config.backend == "jsbsim" and num != 1:
+            raise EnvError("the JSBSim backend flies one encounter per env; use num=1")
+        self.config = config
+        self.num = num
+        self.camera = PinholeCamera(config.camera)
+        self.world = EncounterWorld(self.camera, make_ownship(config), config.dt)
+        self.suite: EncounterSuite | None = resolve_suite(config.suite) if config.suite else None
+        size = config.camera.width * config.camera.height
+        self._log_image_size = np.log1p(size)
+        self.observation_space = spaces.Box(
+            low=np.array([-1, -1, 0, -RATE_LIMIT, -RATE_LIMIT, -RATE_LIMIT, 0, -1, -1], np.float32),
+            high=np.array([1, 1, 1, RATE_LIMIT, RATE_LIMIT, RATE_LIMIT, 1, 1, 1], np.float32),
+        )
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+
+    # ----------------------------------------------------------- encounters
+    def draw(self, rng: np.random.Generator, index: int | None = None) -> EncounterSpec:
+        """The next encounter: a suite entry (given or random index) or a fresh random draw."""
+        if self.suite is not None:
+            return self.suite[int(rng.integers(len(self.suite))) if index is None else index]
+        if index is not None:
+            raise EnvError("options['index'] needs an env configured with a suite")
+        return draw_encounter(int(rng.integers(1 << 30)), rng, self.config.generator, "train")
+
+    # ------------------------------------------------------------- episodes
+    def reset(self, specs: list[EncounterSpec], rows: np.ndarray | None = None) -> np.ndarray:
+        if rows is None:
+            self.world.reset(specs)
+            self._exit_uv = np.zeros((self.num, 2))
+            self._previous = self._image_state()
+            self.last_reward_terms = np.zeros(self.num)
+        else:
+            self.world.reset_rows(rows, specs)
+            self._exit_uv[rows] = 0.0
+            fresh = self._image_state()
+            for name, value in fresh.items():
+                self._previous[name][rows] = value[rows]
+        return self._observation(self._previous, self._previous)
+
+    def references(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Map normalised actions (N, 2) to ``(ψ_ref, φ_ref)`` (module docstring)."""
+        action = np.asarray(action, dtype=float).reshape(self.num, 2)
+        if not np.all(np.isfinite(action)):
+            raise EnvError(f"actions must be finite, got {action.tolist()}")
+        action = np.clip(action, -1.0, 1.0)
+        heading_ref = wrap_angle(self.world.mission_heading
+                                 + action[:, 0] * np.radians(self.config.max_heading_change_deg))
+        bank_ref = 0.5 * (action[:, 1] + 1.0) * self.config.airframe.max_bank
+        return heading_ref, bank_ref
+
+    def step(self, action: np.ndarray):
+        """Advance every encounter one frame; returns obs, reward, terminated, truncated, goal."""
+        self.world.step(*self.references(action))
+        current = self._image_state()
+        previous, self._previous = self._previous, current
+        cfg = self.config.reward
+        world = self.world
+        failed = world.nmac | world.collision
+        goal = world.seen & ~world.obstacle.visible & (world.range_rate > 0) & ~failed
+        bank = world.ownship.state.roll / self.config.airframe.max_bank
+        reward = (cfg.margin_gain * (current["margin"] - previous["margin"])
+                  - cfg.size_gain * (current["size"] - previous["size"])
+                  - cfg.effort_gain * bank**2
+                  + cfg.goal_reward * goal - cfg.nmac_penalty * failed)
+        terminated = goal | failed
+        truncated = world.finished & ~terminated
+        return self._observation(current, previous), reward, terminated, truncated, goal
+
+    # ---------------------------------------------------------- observation
+    def _image_state(self) -> dict[str, np.ndarray]:
+        """Normalised image state; out of view, the obstacle sits where it left the margin."""
+        obstacle = self.world.obstacle
+        half = np.array([0.5 * self.camera.width, 0.5 * self.camera.height])
+        uv = np.stack([obstacle.u, obstacle.v], axis=1) / half
+        seen_now = obstacle.visible
+        reach = np.max(np.abs(uv), axis=1)
+        exit_uv = np.where((reach > 0)[:, None], uv / np.maximum(reach, 1e-12)[:, None], 0.0)
+        self._exit_uv[seen_now] = exit_uv[seen_now]
+        uv = np.where(seen_now[:, None], uv, self._exit_uv)
+        size = np.log1p(obstacle.pixels) / self._log_image_size
+        return {"uv": uv, "size": size, "margin": np.max(np.abs(uv), axis=1),
+                "log_pixels": np.log1p(obstacle.pixels), "visible": seen_now}
+
+    def _observation(self, current: dict, previous: dict) -> np.ndarray:
+        both = current["visible"] & previous["visible"]
+        dt = self.config.dt
+        rates = np.where(both[:, None], (current["uv"] - previous["uv"]) / dt, 0.0)
+        looming = np.where(both, (current["log_pixels"] - previous["log_pixels"]) / dt, 0.0)
+        own = self.world.ownship.state
+        heading = wrap_angle(own.yaw - self.world.mission_heading) / np.pi
+        observation = np.column_stack([
+            current["uv"], current["size"], np.clip(rates, -RATE_LIMIT, RATE_LIMIT),
+            np.clip(looming, -RATE_LIMIT, RATE_LIMIT), current["visible"],
+            np.clip(own.roll / self.config.airframe.max_bank, -1, 1), heading,
+        ])
+        return observation.astype(np.float32)
+
+    def info(self, row: int) -> dict[str, Any]:
+        """Ground truth and separations of one encounter, for ``info`` dicts."""
+        world, obstacle = self.world, self.world.obstacle
+        return {
+            "encounter": world.specs[row].name,
+            "time_s": float(world.time[row]),
+            "u": float(obstacle.u[row]), "v": float(obstacle.v[row]),
+            "pixels": float(obstacle.pixels[row]), "visible": bool(obstacle.visible[row]),
+            "range_m": float(obstacle.range_m[row]),
+            "horizontal_separation_m": float(np.linalg.norm(world.relative[row, :2])),
+            "vertical_separation_m": float(abs(world.relative[row, 2])),
+            "min_horizontal_m": float(world.min_horizontal[row]),
+            "min_vertical_m": float(world.min_vertical[row]),
+            "min_separation_m": float(world.min_separation[row]),
+            "nmac": bool(world.nmac[row]), "collision": bool(world.collision[row]),
+        }
+
+
+class AvoidEnv(gym.Env):
+    """``skydodge/Avoid-v0``: one encounter, observing the true obstacle state."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(self, config: EnvConfig | None = None, render_mode: str | None = None) -> None:
+        self.config = config or EnvConfig()
+        if render_mode not in (None, "rgb_array"):
+            raise EnvError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.render_mode = render_mode
+        self.task = AvoidTask(self.config, num=1)
+        self.observation_space = self.task.observation_space
+        self.action_space = self.task.action_space
+        self.metadata = {**self.metadata, "render_fps": self.config.frame_rate_hz}
+        self._renderer: Renderer | None = None
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        options = options or {}
+        spec = options.get("spec")
+        if spec is None:
+            spec = self.task.draw(self.np_random, options.get("index"))
+        elif not isinstance(spec, EncounterSpec):
+            spec = EncounterSpec.model_validate(spec)
+        self._trajectory = []
+        observation = self.task.reset([spec])
+        self._record()
+        return self._observe(observation), self._info()
+
+    def step(self, action):
+        observation, reward, terminated, truncated, goal = self.task.step(action)
+        self._record()
+        info = self._info() | {"goal": bool(goal[0])}
+        return (self._observe(observation), float(reward[0]), bool(terminated[0]),
+                bool(truncated[0]), info)
+
+    def _observe(self, state_observation: np.ndarray):
+        return state_observation[0]
+
+    def _info(self) -> dict[str, Any]:
+        return self.task.info(0)
+
+    def _record(self) -> None:
+        world = self.task.world
+        self._trajectory.append((world.ownship.state.position[0].copy(),
+                                 world.intruder_position[0].copy()))
+
+    @property
+    def renderer(self) -> Renderer:
+        if self._renderer is None:
+            self._renderer = Renderer(self.task.camera, self.config.render,
+                                      seed=int(self.np_random.integers(1 << 31)))
+        return self._renderer
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        from skydodge.envs.overlay import draw_overlay
+
+        image, truth = self.renderer.render(self.task.world.scenes()[0])
+        return draw_overlay(image, truth, self.task.info(0), self._trajectory)
+
+
+class AvoidVisionEnv(AvoidEnv):
+    """``skydodge/AvoidVision-v0``: one encounter, observing the rendered camera frame.
+
+    The reward and termination are those of ``Avoid-v0`` (the simulator knows the truth); the
+    frame's exact ground truth (mask pixel count, centre, box) is added to ``info``.
+    """
+
+    def __init__(self, config: EnvConfig | None = None, render_mode: str | None = None) -> None:
+        super().__init__(config, render_mode)
+        camera = self.config.camera
+        self.observation_space = spaces.Box(0, 255, (camera.height, camera.width, 3), np.uint8)
+        self._frame: tuple[np.ndarray, Any] | None = None
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            self._renderer = None  # a seeded reset also reseeds the renderer's textures and noise
+        return super().reset(seed=seed, options=options)
+
+    def _observe(self, state_observation: np.ndarray) -> np.ndarray:
+        self._frame = self.renderer.render(self.task.world.scenes()[0])
+        return self._frame[0]
+
+    def _info(self) -> dict[str, Any]:
+        info = self.task.info(0)
+        if self._frame is not None:
+            truth = self._frame[1]
+            info |= {"mask_pixels": int(truth.pixels), "mask_centre_uv": tuple(truth.centre_uv),
+                     "bbox": truth.bbox, "above_horizon": bool(truth.above_horizon)}
+        return info
+
+    def render(self):
+        if self.render_mode != "rgb_array" or self._frame is None:
+            return None
+        from skydodge.envs.overlay import draw_overlay
+
+        image, truth = self._frame
+        return draw_overlay(image, truth, self.task.info(0), self._trajectory)

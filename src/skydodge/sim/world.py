@@ -1,0 +1,250 @@
+"""The world: N encounters flown in lockstep, and what the simulator knows about them.
+
+:class:`EncounterWorld` owns the ownship dynamics (kinematic or JSBSim), the intruders' flight and
+the camera. Each :meth:`~EncounterWorld.step` advances every encounter by one camera frame and
+measures, from the truth:
+
+* the **obstacle state** ``(u, v, O)`` the method works with — the intruder's centre in image
+  coordinates and the pixels it covers — computed analytically (no rendering): the centre is
+  projected through the pinhole, and ``O`` is the intruder's orthographic projected area
+  (``shapes.projected_area`` summed over its primitives) scaled by ``(f / depth)²`` and clipped
+  to the image. The renderer's mask gives the exact pixel count of a drawn frame; this analytic
+  ``O`` is its expectation, fast enough for millions of steps per second;
+* the **separations** between ownship and intruder (horizontal, vertical, 3-D) with their minima
+  over continuous time: between two frames the relative motion is taken as linear and the
+  closest point on that segment is used, so a fast pass between frames is not missed;
+* **NMAC** (horizontal < 152.4 m and vertical < 30.48 m at the same time) and **collision**
+  (3-D separation under the intruder type's collision radius).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from skydodge.geometry import body_to_world, project, world_to_camera
+from skydodge.sim.camera import PinholeCamera
+from skydodge.sim.encounters import NMAC_HORIZONTAL_M, NMAC_VERTICAL_M, EncounterSpec
+from skydodge.sim.intruders import CATALOGUE, IntruderKind, IntruderTrack
+from skydodge.sim.ownship import KinematicOwnship, OwnshipModel
+from skydodge.sim.shapes import projected_area
+
+
+@dataclass
+class ObstacleState:
+    """The true obstacle state of N encounters, in the method's image coordinates."""
+
+    u: np.ndarray  # (N,) px, right of the image centre (0 when not visible)
+    v: np.ndarray  # (N,) px, below the image centre (0 when not visible)
+    pixels: np.ndarray  # (N,) O: projected area in pixels inside the image
+    visible: np.ndarray  # (N,) bool: some of the intruder is inside the image
+    range_m: np.ndarray  # (N,) 3-D distance camera → intruder
+
+
+def intruder_track(specs: list[EncounterSpec]) -> IntruderTrack:
+    """Batch the intruders of several specs into one closed-form track."""
+    weaves = max((len(s.intruder.weave_amplitude_m) for s in specs), default=0)
+    amplitude = np.zeros((len(specs), weaves))
+    frequency = np.zeros((len(specs), weaves))
+    start, duration = np.zeros(len(specs)), np.zeros(len(specs))
+    turn_rate, climb_rate = np.zeros(len(specs)), np.zeros(len(specs))
+    for i, spec in enumerate(specs):
+        k = len(spec.intruder.weave_amplitude_m)
+        amplitude[i, :k] = spec.intruder.weave_amplitude_m
+        frequency[i, :k] = 2 * np.pi * np.asarray(spec.intruder.weave_frequency_hz)
+        if (m := spec.intruder.manoeuvre) is not None:
+            start[i], duration[i] = m.start_s, m.duration_s
+            turn_rate[i], climb_rate[i] = np.radians(m.turn_rate_deg_s), m.climb_rate
+        else:
+            start[i] = np.inf
+    return IntruderTrack(
+        kind=np.array([s.intruder.kind.value for s in specs]),
+        start_position=np.array([[s.intruder.north_m, s.intruder.east_m, -s.intruder.altitude_m]
+                                 for s in specs]),
+        heading=np.radians([s.intruder.heading_deg for s in specs]),
+        speed=np.array([s.intruder.speed for s in specs]),
+        climb_rate=climb_rate, turn_rate=turn_rate, manoeuvre_start=start,
+        manoeuvre_duration=duration, weave_amplitude=amplitude, weave_frequency=frequency,
+        time_to_cpa=np.array([s.cpa.time_s for s in specs]),
+        flap_phase0=np.array([s.intruder.flap_phase for s in specs]),
+    )
+
+
+def segment_closest(start: np.ndarray, end: np.ndarray) -> np.ndarray:
+    """Point of each segment start→end (N, D) closest to the origin: the relative position at
+    the continuous-time closest approach between two frames."""
+    delta = end - start
+    length2 = np.einsum("nd,nd->n", delta, delta)
+    safe = np.where(length2 > 0, length2, 1.0)
+    s = np.clip(-np.einsum("nd,nd->n", start, delta) / safe, 0.0, 1.0)
+    return start + s[:, None] * delta
+
+
+class EncounterWorld:
+    """N encounters flown in lockstep at the camera's frame rate ``dt``."""
+
+    def __init__(self, camera: PinholeCamera, ownship: OwnshipModel | None = None,
+                 dt: float = 0.1) -> None:
+        self.camera = camera
+        self.ownship = ownship or KinematicOwnship()
+        self.dt = dt
+        self.specs: list[EncounterSpec] = []
+
+    # ---------------------------------------------------------------- reset
+    def reset(self, specs: list[EncounterSpec]) -> None:
+        """Start the given encounters at t = 0."""
+        self.specs = list(specs)
+        n = len(specs)
+        self.time = np.zeros(n)
+        self.track = intruder_track(specs)
+        self.collision_radius = np.array([CATALOGUE[s.intruder.kind].collision_radius
+                                          for s in specs])
+        self.ownship.reset(*self._ownship_initial(specs))
+        self.mission_heading = self.ownship.state.yaw.copy()
+        self._start_measurements(np.arange(n))
+
+    def reset_rows(self, rows: np.ndarray, specs: list[EncounterSpec]) -> None:
+        """Restart only the encounters at ``rows`` with new specs (kinematic backend only)."""
+        if not isinstance(self.ownship, KinematicOwnship):
+            raise TypeError("partial resets need the kinematic ownship")
+        for row, spec in zip(rows, specs, strict=True):
+            self.specs[row] = spec
+        fresh = intruder_track(specs)
+        if fresh.weave_amplitude.shape[1] > self.track.weave_amplitude.shape[1]:
+            self.reset(self.specs)  # wider weave arrays: rebuild everything once
+            return
+        for name, value in vars(fresh).items():
+            array = getattr(self.track, name)
+            if array.ndim == 2 and name.startswith("weave"):
+                array[rows] = 0.0
+                array[rows, : value.shape[1]] = value
+            else:
+                array[rows] = value
+        self.time[rows] = 0.0
+        self.collision_radius[rows] = [CATALOGUE[s.intruder.kind].collision_radius for s in specs]
+        self.ownship.reset_rows(rows, *self._ownship_initial(specs))
+        self.mission_heading[rows] = self.ownship.state.yaw[rows]
+        self._start_measurements(rows)
+
+    @staticmethod
+    def _ownship_initial(specs: list[EncounterSpec]):
+        position = np.array([[s.ownship.north_m, s.ownship.east_m, -s.ownship.altitude_m]
+                             for s in specs])
+        heading = np.radians([s.ownship.heading_deg for s in specs])
+        airspeed = np.array([s.ownship.airspeed for s in specs])
+        return position, heading, airspeed
+
+    def _start_measurements(self, rows: np.ndarray) -> None:
+        """Zero the records of the encounters at ``rows`` and measure their first frame."""
+        if rows.size == len(self.specs):  # a full reset: (re)allocate every record
+            n = len(self.specs)
+            self.min_horizontal, self.min_vertical, self.min_separation = np.full((3, n), np.inf)
+            self.nmac, self.collision, self.seen = np.zeros((3, n), bool)
+            self.range_rate = np.zeros(n)
+        self.duration = np.array([spec.duration_s for spec in self.specs])
+        for record, value in ((self.min_horizontal, np.inf), (self.min_vertical, np.inf),
+                              (self.min_separation, np.inf), (self.nmac, False),
+                              (self.collision, False), (self.seen, False),
+                              (self.range_rate, 0.0)):
+            record[rows] = value
+        self.intruder_position, self.intruder_heading = self.track.position_and_heading(self.time)
+        self.relative = self.intruder_position - self.ownship.state.position
+        self._update_separations(self.relative, self.relative, rows)
+        self.obstacle = self.observe()
+        self.seen[rows] |= self.obstacle.visible[rows]
+
+    # ----------------------------------------------------------------- step
+    def step(self, heading_ref: np.ndarray, bank_ref: np.ndarray) -> None:
+        """Fly one frame: the ownship tracks the references; the intruders follow their tracks."""
+        self.ownship.step(heading_ref, bank_ref, self.dt)
+        self.time = self.time + self.dt
+        self.intruder_position, self.intruder_heading = self.track.position_and_heading(self.time)
+        previous = self.relative
+        self.relative = self.intruder_position - self.ownship.state.position
+        self._update_separations(previous, self.relative, slice(None))
+        self.range_rate = (np.linalg.norm(self.relative, axis=1)
+                           - np.linalg.norm(previous, axis=1)) / self.dt
+        self.obstacle = self.observe()
+        self.seen |= self.obstacle.visible
+
+    def _update_separations(self, previous: np.ndarray, current: np.ndarray, rows) -> None:
+        """Fold the continuous-time minima over the segment previous → current into the record."""
+        previous, current = previous[rows], current[rows]
+        closest_3d = segment_closest(previous, current)
+        closest_h = segment_closest(previous[:, :2], current[:, :2])
+        min_h = np.linalg.norm(closest_h, axis=1)
+        vertical_at = np.abs(np.stack([previous[:, 2], current[:, 2], closest_3d[:, 2]], 1))
+        horizontal_at = np.stack([np.linalg.norm(previous[:, :2], axis=1),
+                                  np.linalg.norm(current[:, :2], axis=1),
+                                  np.linalg.norm(closest_3d[:, :2], axis=1)], 1)
+        # Vertical separation where the horizontal one is smallest decides a tangent pass.
+        s = np.clip(np.linalg.norm(closest_h - previous[:, :2], axis=1)
+                    / np.maximum(np.linalg.norm(current[:, :2] - previous[:, :2], axis=1), 1e-12),
+                    0.0, 1.0)
+        vertical_at_h = np.abs(previous[:, 2] + s * (current[:, 2] - previous[:, 2]))
+        nmac = (np.any((horizontal_at < NMAC_HORIZONTAL_M) & (vertical_at < NMAC_VERTICAL_M), 1)
+                | ((min_h < NMAC_HORIZONTAL_M) & (vertical_at_h < NMAC_VERTICAL_M)))
+        separation = np.linalg.norm(closest_3d, axis=1)
+        self.min_horizontal[rows] = np.minimum(self.min_horizontal[rows], min_h)
+        self.min_vertical[rows] = np.minimum(self.min_vertical[rows], vertical_at.min(axis=1))
+        self.min_separation[rows] = np.minimum(self.min_separation[rows], separation)
+        self.nmac[rows] |= nmac
+        self.collision[rows] |= separation < self.collision_radius[rows]
+
+    # -------------------------------------------------------------- observe
+    def camera_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        s = self.ownship.state
+        return self.camera.pose(s.position, body_to_world(s.roll, s.pitch, s.yaw))
+
+    def intruder_attitude(self) -> np.ndarray:
+        return self.track.attitude(self.intruder_heading, self.time)
+
+    def observe(self) -> ObstacleState:
+        """The true obstacle state ``(u, v, O)`` (module docstring)."""
+        camera_position, camera_to_world = self.camera_pose()
+        in_camera = world_to_camera(self.intruder_position, camera_position, camera_to_world)
+        uv, depth = project(in_camera, self.camera.focal_px)
+        line_of_sight = self.intruder_position - camera_position
+        range_m = np.linalg.norm(line_of_sight, axis=1)
+        direction_body = np.einsum("nji,nj->ni", self.intruder_attitude(),
+                                   -line_of_sight / range_m[:, None])
+        area_m2 = np.zeros(len(range_m))
+        for kind in np.unique(self.track.kind):
+            rows = self.track.kind == kind
+            for primitive in CATALOGUE[IntruderKind(kind)].shape():
+                area_m2[rows] += projected_area(primitive, direction_body[rows])
+        in_front = depth > 0
+        safe_depth = np.where(in_front, depth, 1.0)
+        area_px = np.where(in_front, area_m2 * (self.camera.focal_px / safe_depth) ** 2, 0.0)
+        # Clip the intruder, as an equal-area square about its centre, to the image.
+        half = 0.5 * np.sqrt(area_px)
+        uv = np.where(in_front[:, None], uv, 0.0)
+        w2, h2 = 0.5 * self.camera.width, 0.5 * self.camera.height
+        u0, u1 = np.clip(uv[:, 0] - half, -w2, w2), np.clip(uv[:, 0] + half, -w2, w2)
+        v0, v1 = np.clip(uv[:, 1] - half, -h2, h2), np.clip(uv[:, 1] + half, -h2, h2)
+        inside = np.where(half > 0, (u1 - u0) * (v1 - v0) / np.maximum(4 * half**2, 1e-12), 0.0)
+        pixels = area_px * inside
+        visible = in_front & (pixels > 0)
+        u = np.where(visible, 0.5 * (u0 + u1), 0.0)
+        v = np.where(visible, 0.5 * (v0 + v1), 0.0)
+        return ObstacleState(u=u, v=v, pixels=np.where(visible, pixels, 0.0), visible=visible,
+                             range_m=range_m)
+
+    # --------------------------------------------------------------- render
+    def scenes(self) -> list:
+        """One renderer :class:`~skydodge.sim.render.Scene` per encounter, at the current time."""
+        from skydodge.sim.render import IntruderPose, Scene
+
+        camera_position, camera_to_world = self.camera_pose()
+        attitude = self.intruder_attitude()
+        shapes = self.track.shapes(self.time)
+        return [Scene(camera_position=camera_position[i], camera_to_world=camera_to_world[i],
+                      intruders=[IntruderPose(self.intruder_position[i], attitude[i], shapes[i])],
+                      time=float(self.time[i]))
+                for i in range(len(self.specs))]
+
+    @property
+    def finished(self) -> np.ndarray:
+        """Encounters whose scheduled duration is over."""
+        return self.time >= self.duration - 1e-9
