@@ -28,8 +28,9 @@ Reward (per frame), from the obstacle's image state as the method does
 
 Termination
     *goal*: the obstacle has been seen, is out of view, and the range is opening (it left the
-    image at the margin and is receding); *NMAC or collision*; truncation when the encounter's
-    scheduled time is over.
+    image at the margin and is receding), with no NMAC so far; *NMAC or collision* (unless
+    ``terminate_on_nmac`` is off, for evaluation); truncation when the encounter's scheduled
+    time is over. The NMAC penalty is paid once, on the frame of the NMAC.
 """
 
 from __future__ import annotations
@@ -75,6 +76,8 @@ class EnvConfig(StrictModel):
     max_heading_change_deg: float = Field(90.0, gt=0, le=180, description="Δψ_max")
     backend: Literal["kinematic", "jsbsim"] = "kinematic"
     suite: str | None = Field(None, description="named suite or suite file; None: random draws")
+    terminate_on_nmac: bool = Field(True, description="end the episode at an NMAC; False flies "
+                                    "on to measure the true miss distance (evaluation, videos)")
     camera: CameraConfig = Field(default_factory=CameraConfig)
     airframe: AirframeConfig = Field(default_factory=AirframeConfig)
     render: RenderConfig = Field(default_factory=RenderConfig)
@@ -128,10 +131,11 @@ class AvoidTask:
             self.world.reset(specs)
             self._exit_uv = np.zeros((self.num, 2))
             self._previous = self._image_state()
-            self.last_reward_terms = np.zeros(self.num)
+            self._failed = np.zeros(self.num, bool)
         else:
             self.world.reset_rows(rows, specs)
             self._exit_uv[rows] = 0.0
+            self._failed[rows] = False
             fresh = self._image_state()
             for name, value in fresh.items():
                 self._previous[name][rows] = value[rows]
@@ -156,13 +160,15 @@ class AvoidTask:
         cfg = self.config.reward
         world = self.world
         failed = world.nmac | world.collision
+        newly_failed = failed & ~self._failed
+        self._failed = failed.copy()
         goal = world.seen & ~world.obstacle.visible & (world.range_rate > 0) & ~failed
         bank = world.ownship.state.roll / self.config.airframe.max_bank
         reward = (cfg.margin_gain * (current["margin"] - previous["margin"])
                   - cfg.size_gain * (current["size"] - previous["size"])
                   - cfg.effort_gain * bank**2
-                  + cfg.goal_reward * goal - cfg.nmac_penalty * failed)
-        terminated = goal | failed
+                  + cfg.goal_reward * goal - cfg.nmac_penalty * newly_failed)
+        terminated = goal | (failed & self.config.terminate_on_nmac)
         truncated = world.finished & ~terminated
         return self._observation(current, previous), reward, terminated, truncated, goal
 

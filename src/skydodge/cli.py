@@ -1,0 +1,149 @@
+"""The ``skydodge`` command.
+
+Every sub-command validates its input at the edge and reports a :class:`SkydodgeError` as one
+clear message without a traceback. Angles are degrees here and radians inside the code.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated
+
+import click
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from skydodge.config import atomic_write_text, load_toml
+from skydodge.errors import SkydodgeError
+
+app = typer.Typer(no_args_is_help=True, add_completion=False,
+                  help="See a flying obstacle through one forward camera, track it, avoid it.")
+sim_app = typer.Typer(no_args_is_help=True, help="Encounter suites and rendered encounters.")
+bench_app = typer.Typer(no_args_is_help=True, help="Performance measurements.")
+app.add_typer(sim_app, name="sim")
+app.add_typer(bench_app, name="bench")
+console = Console()
+
+ConfigOption = Annotated[Path | None, typer.Option(
+    "--config", help="TOML file with an [EnvConfig] (camera, airframe, render, reward …).")]
+
+
+def env_config(path: Path | None):
+    from skydodge.envs.avoid import EnvConfig
+
+    return load_toml(EnvConfig, path) if path else EnvConfig()
+
+
+def print_summary(summary: dict, title: str) -> None:
+    table = Table(title=title, show_header=False)
+    for key, value in summary.items():
+        table.add_row(key, f"{value:.2f}" if isinstance(value, float) else str(value))
+    console.print(table)
+
+
+@app.command()
+def demo(out: Annotated[Path, typer.Option(help="Output folder.")] = Path("out/demo"),
+         seed: Annotated[int, typer.Option(help="Seed of the encounter and the renderer.")] = 0,
+         config: ConfigOption = None) -> None:
+    """Fly one colliding encounter unequipped and write its camera video and summary.
+
+    (The closed-loop issue turns this into the full vision-agent demo.)
+    """
+    from skydodge.eval.video import write_video
+    from skydodge.sim.encounters import GeneratorConfig, generate_suite
+    from skydodge.sim.replay import fly
+
+    spec = generate_suite("demo", 1, seed, GeneratorConfig(colliding_fraction=1.0))[0]
+    flight = fly(spec, env_config(config), seed=seed)
+    write_video(out / "encounter.mp4", flight.frames, fps=flight_fps(config))
+    summary = flight.summary()
+    atomic_write_text(out / "summary.json", json.dumps(summary, indent=2))
+    print_summary(summary, f"skydodge demo — {spec.name}, unequipped")
+    console.print(f"wrote {out / 'encounter.mp4'} and {out / 'summary.json'}")
+
+
+def flight_fps(config: Path | None) -> float:
+    return env_config(config).frame_rate_hz
+
+
+@sim_app.command("suite")
+def sim_suite(
+    out: Annotated[Path, typer.Option(help="Suite file to write (.json).")],
+    count: Annotated[int, typer.Option(min=1, help="Number of encounters.")] = 100,
+    seed: Annotated[int, typer.Option(help="Generator seed.")] = 0,
+    colliding_fraction: Annotated[float, typer.Option(min=0.0, max=1.0)] = 0.5,
+    intruders: Annotated[list[str] | None, typer.Option(
+        help="Intruder kinds to draw (repeat): fixed_wing, multirotor, bird.")] = None,
+    name: Annotated[str | None, typer.Option(help="Suite name (default: the file stem).")] = None,
+) -> None:
+    """Write a Monte Carlo encounter suite drawn from CPA geometry."""
+    from skydodge.config import validate
+    from skydodge.sim.encounters import GeneratorConfig, generate_suite, save_suite
+
+    fields: dict = {"colliding_fraction": colliding_fraction}
+    if intruders:
+        fields["intruders"] = intruders
+    generator = validate(GeneratorConfig, fields, "command-line options")
+    suite = generate_suite(name or out.stem, count, seed, generator)
+    save_suite(suite, out)
+    colliding = sum(spec.nmac_unequipped for spec in suite.encounters)
+    console.print(f"wrote {out}: {count} encounters, {colliding} colliding unequipped")
+
+
+@sim_app.command("render")
+def sim_render(
+    out: Annotated[Path, typer.Option(help="Video to write (.mp4 or .gif).")],
+    suite: Annotated[str | None, typer.Option(help="Shipped suite name or suite file.")] = None,
+    index: Annotated[int, typer.Option(help="Encounter index in the suite.")] = 0,
+    spec: Annotated[Path | None, typer.Option(help="A single encounter spec (.json).")] = None,
+    seed: Annotated[int, typer.Option(help="Renderer seed.")] = 0,
+    config: ConfigOption = None,
+) -> None:
+    """Render one encounter, flown unequipped, with the ground-truth overlay."""
+    from skydodge.eval.video import write_video
+    from skydodge.sim.encounters import load_spec, resolve_suite
+    from skydodge.sim.replay import fly
+
+    if (suite is None) == (spec is None):
+        raise SkydodgeError("give exactly one of --suite or --spec")
+    encounter = load_spec(spec) if spec else resolve_suite(suite)[index]
+    flight = fly(encounter, env_config(config), seed=seed)
+    write_video(out, flight.frames, fps=flight_fps(config))
+    print_summary(flight.summary(), encounter.name)
+    console.print(f"wrote {out}")
+
+
+@bench_app.command("sim")
+def bench_sim(
+    json_out: Annotated[Path | None, typer.Option("--json", help="Write the figures here.")] = None,
+    seconds: Annotated[float, typer.Option(min=0.2, help="Time spent on each measurement.")] = 3.0,
+) -> None:
+    """Env steps/s, rendered frames/s, and PyBullet's tiny renderer measured in the same run."""
+    from skydodge.bench.sim import run_sim_benchmark
+
+    results = run_sim_benchmark(seconds, progress=True)
+    print_summary(results, "skydodge bench sim")
+    if json_out:
+        atomic_write_text(json_out, json.dumps(results, indent=2))
+        console.print(f"wrote {json_out}")
+
+
+def main() -> None:
+    """Entry point: run the app, turning skydodge errors into one clear line and exit code 2."""
+    try:
+        code = app(standalone_mode=False)
+    except SkydodgeError as error:
+        console.print(f"[bold red]error:[/] {error}")
+        raise SystemExit(2) from None
+    except click.ClickException as error:  # usage errors: click's own message
+        error.show()
+        raise SystemExit(error.exit_code) from None
+    except click.Abort:
+        raise SystemExit(130) from None
+    raise SystemExit(code if isinstance(code, int) else 0)
+
+
+if __name__ == "__main__":
+    main()
