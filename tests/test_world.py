@@ -1,0 +1,82 @@
+import numpy as np
+import pytest
+
+from skydodge.sim.camera import CameraConfig, PinholeCamera
+from skydodge.sim.encounters import (
+    CPA,
+    NMAC_HORIZONTAL_M,
+    GeneratorConfig,
+    OwnshipInit,
+    generate_suite,
+    spec_from_cpa,
+)
+from skydodge.sim.intruders import CATALOGUE, IntruderKind
+from skydodge.sim.shapes import projected_area
+from skydodge.sim.world import EncounterWorld, segment_closest
+
+
+def fly_unequipped(specs, dt=0.1):
+    world = EncounterWorld(PinholeCamera(), dt=dt)
+    world.reset(specs)
+    while not world.finished.all():
+        world.step(world.mission_heading, np.zeros(len(specs)))
+    return world
+
+
+def test_unequipped_encounters_pass_at_the_designed_miss_distance():
+    config = GeneratorConfig(manoeuvre_probability=0.0)
+    suite = generate_suite("miss", 150, seed=11, config=config)
+    world = fly_unequipped(suite.encounters)
+    designed_h = np.array([spec.cpa.horizontal_miss_m for spec in suite.encounters])
+    designed_v = np.array([abs(spec.cpa.vertical_miss_m) for spec in suite.encounters])
+    np.testing.assert_allclose(world.min_horizontal, designed_h, atol=1.0)
+    np.testing.assert_allclose(world.min_vertical, designed_v, atol=1.0)
+    expected_nmac = np.array([spec.nmac_unequipped for spec in suite.encounters])
+    np.testing.assert_array_equal(world.nmac, expected_nmac)
+
+
+def test_a_pass_between_two_frames_is_not_missed():
+    # Head-on at 85 m/s closing, dead centre: frames 0.5 s apart straddle the collision.
+    cpa = CPA(time_s=10.25, horizontal_miss_m=0.0, vertical_miss_m=0.0,
+              relative_heading_deg=180.0)
+    spec = spec_from_cpa("fast", OwnshipInit(), IntruderKind.FIXED_WING, 60.0, cpa)
+    world = fly_unequipped([spec], dt=0.5)
+    assert world.min_separation[0] == pytest.approx(0.0, abs=1e-6)
+    assert world.collision[0] and world.nmac[0]
+
+
+def test_segment_closest_point():
+    closest = segment_closest(np.array([[-5.0, 2.0]]), np.array([[5.0, 2.0]]))
+    np.testing.assert_allclose(closest, [[0.0, 2.0]])
+    np.testing.assert_allclose(segment_closest(np.array([[1.0, 1.0]]), np.array([[3.0, 1.0]])),
+                               [[1.0, 1.0]])
+
+
+def test_obstacle_state_matches_projection_and_area():
+    cpa = CPA(time_s=20.0, horizontal_miss_m=20.0, vertical_miss_m=5.0, relative_heading_deg=180)
+    spec = spec_from_cpa("h", OwnshipInit(), IntruderKind.FIXED_WING, 30.0, cpa)
+    camera = PinholeCamera(CameraConfig())
+    world = EncounterWorld(camera)
+    world.reset([spec])
+    obstacle = world.observe()
+    # The kinematic ownship flies level at its trim pitch; check against the pinhole directly.
+    camera_position, camera_to_world = world.camera_pose()
+    uv, depth = camera.project(world.intruder_position[:, None], camera_position, camera_to_world)
+    assert obstacle.u[0] == pytest.approx(uv[0, 0, 0]) and obstacle.v[0] == pytest.approx(uv[0, 0, 1])
+    # 5 m above at 1.1 km is 0.26° up, less than the 2° trim pitch: below the image centre.
+    assert obstacle.v[0] > 0
+    direction = -(world.intruder_position[0] - camera_position[0])
+    direction /= np.linalg.norm(direction)
+    body = world.intruder_attitude()[0].T @ direction
+    area = sum(projected_area(p, body) for p in CATALOGUE[IntruderKind.FIXED_WING].shape())
+    assert obstacle.pixels[0] == pytest.approx(area * (camera.focal_px / depth[0, 0]) ** 2)
+    assert obstacle.visible[0]
+
+
+def test_receding_intruder_leaves_the_image_and_nmac_needs_both_separations():
+    cpa = CPA(time_s=10.0, horizontal_miss_m=NMAC_HORIZONTAL_M - 20, vertical_miss_m=40.0,
+              relative_heading_deg=180.0)
+    spec = spec_from_cpa("above", OwnshipInit(), IntruderKind.MULTIROTOR, 10.0, cpa)
+    world = fly_unequipped([spec])
+    assert not world.nmac[0]  # inside 500 ft horizontally but 40 m above
+    assert world.seen[0] and not world.obstacle.visible[0] and world.range_rate[0] > 0
