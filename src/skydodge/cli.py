@@ -10,7 +10,6 @@ import json
 from pathlib import Path
 from typing import Annotated
 
-import click
 import typer
 from rich.console import Console
 from rich.table import Table
@@ -133,16 +132,10 @@ def bench_sim(
 def main() -> None:
     """Entry point: run the app, turning skydodge errors into one clear line and exit code 2."""
     try:
-        code = app(standalone_mode=False)
+        app()  # usage errors are Typer's to report; it exits itself
     except SkydodgeError as error:
         console.print(f"[bold red]error:[/] {error}")
         raise SystemExit(2) from None
-    except click.ClickException as error:  # usage errors: click's own message
-        error.show()
-        raise SystemExit(error.exit_code) from None
-    except click.Abort:
-        raise SystemExit(130) from None
-    raise SystemExit(code if isinstance(code, int) else 0)
 
 
 if __name__ == "__main__":

@@ -23,6 +23,7 @@ def write_video(path: str | os.PathLike, frames: Iterable[np.ndarray], fps: floa
     os.close(handle)
     count = 0
     try:
+        os.chmod(temporary, 0o644)
         options = {"fps": fps}
         if path.suffix.lower() in (".mp4", ".mkv", ".mov", ".avi"):
             options |= {"codec": "libx264", "quality": 8, "macro_block_size": 16}

@@ -1,0 +1,129 @@
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env as gym_check_env
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+import skydodge  # noqa: F401  (registers the environments)
+from skydodge.config import validate
+from skydodge.envs.avoid import AvoidEnv, AvoidTask, AvoidVisionEnv, EnvConfig
+from skydodge.envs.vector import AvoidVectorEnv
+from skydodge.errors import ConfigError, EnvError
+from skydodge.sim.encounters import CPA, OwnshipInit, spec_from_cpa
+from skydodge.sim.intruders import IntruderKind
+
+
+def head_on(miss=0.0, kind=IntruderKind.FIXED_WING, speed=30.0, t_cpa=15.0):
+    cpa = CPA(time_s=t_cpa, horizontal_miss_m=miss, vertical_miss_m=0.0,
+              relative_heading_deg=180.0)
+    return spec_from_cpa("head-on", OwnshipInit(), kind, speed, cpa)
+
+
+@pytest.mark.parametrize("env_id", ["skydodge/Avoid-v0", "skydodge/AvoidVision-v0"])
+def test_registered_envs_pass_both_checkers(env_id):
+    env = gym.make(env_id)
+    gym_check_env(env.unwrapped, skip_render_check=False)
+    sb3_check_env(env.unwrapped, warn=True)
+
+
+def test_same_seed_gives_identical_frames_and_episodes():
+    def rollout(seed):
+        env = AvoidVisionEnv()
+        frames = [env.reset(seed=seed)[0]]
+        for _ in range(5):
+            frames.append(env.step(np.array([0.3, 0.5], np.float32))[0])
+        return np.stack(frames)
+
+    first = rollout(3)
+    np.testing.assert_array_equal(first, rollout(3))
+    assert not np.array_equal(first, rollout(4))
+
+
+def test_unequipped_head_on_collision_ends_in_nmac_with_the_penalty():
+    env = AvoidEnv()
+    env.reset(seed=0, options={"spec": head_on()})
+    rewards, info, terminated = [], {}, False
+    while not terminated:
+        _, reward, terminated, truncated, info = env.step(np.zeros(2, np.float32))
+        rewards.append(reward)
+        assert not truncated
+    assert info["nmac"] and not info["goal"]
+    assert rewards[-1] < -5.0
+
+
+def test_turning_away_reaches_the_goal_and_earns_more():
+    def episode(action):
+        env = AvoidEnv()
+        env.reset(seed=0, options={"spec": head_on(kind=IntruderKind.MULTIROTOR, speed=10.0)})
+        total, done, info = 0.0, False, {}
+        while not done:
+            _, reward, terminated, truncated, info = env.step(np.array(action, np.float32))
+            total += reward
+            done = terminated or truncated
+        return total, info
+
+    straight, straight_info = episode([0.0, 0.0])
+    turn, turn_info = episode([1.0, 1.0])  # hard right: 90° off, at full bank
+    assert straight_info["nmac"]
+    assert turn_info["goal"] and not turn_info["nmac"]
+    assert turn > straight
+
+
+def test_action_maps_to_references():
+    task = AvoidTask(EnvConfig(), num=2)
+    task.reset([head_on(), head_on()])
+    heading, bank = task.references(np.array([[0.0, -1.0], [1.0, 1.0]]))
+    mission = task.world.mission_heading
+    np.testing.assert_allclose(heading, [mission[0], mission[1] + np.pi / 2])
+    np.testing.assert_allclose(bank, [0.0, np.radians(35.0)])
+    with pytest.raises(EnvError, match="finite"):
+        task.references(np.array([[np.nan, 0.0], [0.0, 0.0]]))
+
+
+def test_observation_is_the_normalised_obstacle_state():
+    env = AvoidEnv()
+    observation, info = env.reset(seed=0, options={"spec": head_on(miss=0.0)})
+    assert observation[0] == pytest.approx(info["u"] / 160.0, abs=1e-6)
+    assert observation[1] == pytest.approx(info["v"] / 120.0, abs=1e-6)
+    assert observation[2] == pytest.approx(np.log1p(info["pixels"]) / np.log1p(320 * 240), abs=1e-6)
+    assert observation[6] == 1.0  # visible
+    for _ in range(20):
+        observation, *_ = env.step(np.zeros(2, np.float32))
+    assert observation[5] > 0  # looming: a closing intruder grows
+
+
+def test_vector_env_autoresets_and_matches_spaces():
+    env = AvoidVectorEnv(64, pool_size=32)
+    observation, _ = env.reset(seed=1)
+    assert observation.shape == (64, 9) and env.observation_space.contains(observation)
+    ended = 0
+    for _ in range(600):
+        observation, reward, terminated, truncated, infos = env.step(env.action_space.sample())
+        assert env.observation_space.contains(observation)
+        if "final_info" in infos:
+            ended += int(infos["_final_info"].sum())
+            np.testing.assert_array_equal(infos["_final_info"], terminated | truncated)
+    assert ended >= 64  # every env has finished at least one episode on average
+
+
+def test_vector_env_is_deterministic_for_a_seed():
+    def run(seed):
+        env = AvoidVectorEnv(16, pool_size=8)
+        env.reset(seed=seed)
+        env.action_space.seed(seed)
+        return np.stack([env.step(env.action_space.sample())[0] for _ in range(50)])
+
+    np.testing.assert_array_equal(run(5), run(5))
+
+
+def test_invalid_configs_and_options_fail_clearly():
+    with pytest.raises(ConfigError, match="frame_rate_hz"):
+        validate(EnvConfig, {"frame_rate_hz": 0}, "env.toml")
+    with pytest.raises(ConfigError, match="camera.hfov_deg"):
+        validate(EnvConfig, {"camera": {"hfov_deg": 200}}, "env.toml")
+    with pytest.raises(EnvError, match="index"):
+        AvoidEnv().reset(seed=0, options={"index": 3})
+    with pytest.raises(EnvError, match="render_mode"):
+        AvoidEnv(render_mode="human")
+    with pytest.raises(EnvError, match="JSBSim"):
+        AvoidTask(EnvConfig(backend="jsbsim"), num=4)
