@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from skydodge.geometry import (
     body_to_world,
@@ -27,6 +28,14 @@ def test_positive_pitch_raises_the_nose():
 def test_positive_roll_lowers_the_right_wing():
     right = body_to_world(0.3, 0.0, 0.0) @ np.array([0.0, 1.0, 0.0])
     assert right[2] == pytest.approx(np.sin(0.3))
+
+
+def test_body_to_world_is_scipy_zyx():
+    rng = np.random.default_rng(1)
+    roll, pitch, yaw = rng.uniform(-3, 3, (3, 20))
+    expected = Rotation.from_euler("ZYX", np.column_stack([yaw, pitch, roll])).as_matrix()
+    np.testing.assert_allclose(body_to_world(roll, pitch, yaw), expected, atol=1e-12)
+    assert body_to_world(0.1, 0.2, 0.3).shape == (3, 3)
 
 
 def test_euler_round_trip_batched():

@@ -113,6 +113,9 @@ CATALOGUE: dict[IntruderKind, IntruderType] = {
 }
 
 
+KINDS: tuple[IntruderKind, ...] = tuple(IntruderKind)  # integer codes for batched arrays
+
+
 @dataclass
 class IntruderTrack:
     """Batched intruder flight over N encounters; arrays have a leading axis of length N.
@@ -121,7 +124,7 @@ class IntruderTrack:
     velocity at ``turn_rate`` and adds ``climb_rate`` during ``[start, start + duration]``.
     """
 
-    kind: np.ndarray  # (N,) IntruderKind values (str)
+    kind: np.ndarray  # (N,) int: index into KINDS
     start_position: np.ndarray  # (N, 3) NED at t = 0
     heading: np.ndarray  # (N,) rad, initial
     speed: np.ndarray  # (N,) m/s, horizontal
@@ -181,6 +184,6 @@ class IntruderTrack:
         t = np.broadcast_to(np.asarray(t, dtype=float), self.heading.shape)
         result = []
         for kind, phase0, time in zip(self.kind, self.flap_phase0, t, strict=True):
-            kind_type = CATALOGUE[IntruderKind(kind)]
+            kind_type = CATALOGUE[KINDS[kind]]
             result.append(kind_type.shape(phase0 + 2 * np.pi * kind_type.flap_frequency * time))
         return result

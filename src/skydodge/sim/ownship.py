@@ -16,7 +16,7 @@ direction comes from the heading error. With φ_ref = 0 the aircraft holds wings
 
 Kinematic fixed-wing model (this module), batched over N aircraft:
 
-    φ̇ = clip((φ_cmd − φ) / τ_φ, −p_max, p_max),   |φ| ≤ φ_max      first-order roll, rate limited
+    φ̇ = (φ_cmd − φ) / τ_φ,  |φ̇| ≤ p_max,  |φ| ≤ φ_max              first-order roll, rate limited
     ψ̇ = g · tan φ / V                                               coordinated turn
     V̇ = clip((V_ref − V) / τ_V, −a_max, a_max)                      airspeed hold
     ḣ = clip(k_h · (h_ref − h), −ḣ_max, ḣ_max),   γ = asin(ḣ / V)   altitude hold
@@ -51,7 +51,7 @@ class AirframeConfig(StrictModel):
     altitude_gain: float = Field(0.3, gt=0, description="k_h, 1/s")
     max_climb_rate: float = Field(4.0, gt=0, description="ḣ_max, m/s")
     trim_pitch_deg: float = Field(2.0, ge=-10, le=15, description="α_trim: pitch in level flight")
-    substep: float = Field(0.02, gt=0, le=0.1, description="integration step, s")
+    substep: float = Field(0.05, gt=0, le=0.1, description="integration step, s")
 
     @model_validator(mode="after")
     def _climb_below_airspeed(self) -> AirframeConfig:
@@ -168,12 +168,14 @@ class KinematicOwnship(OwnshipModel):
             self._integrate(heading_ref, bank_ref, dt)
 
     def _integrate(self, heading_ref: np.ndarray, bank_ref: np.ndarray, dt: float) -> None:
-        """One explicit step; the roll is advanced first so the turn uses the new bank."""
+        """One step. The roll's first-order response is integrated exactly (the step response is
+        right at any ``dt``), then rate-limited; the turn uses the new bank."""
         cfg, s = self.config, self.state
         bank_cmd = bank_command(s.yaw, heading_ref, bank_ref, cfg.heading_gain, cfg.max_bank)
-        roll_rate = np.clip((bank_cmd - s.roll) / cfg.roll_time_constant, -cfg.max_roll_rate,
-                            cfg.max_roll_rate)
-        s.roll = np.clip(s.roll + roll_rate * dt, -cfg.max_bank, cfg.max_bank)
+        settle = 1.0 - np.exp(-dt / cfg.roll_time_constant)
+        max_change = cfg.max_roll_rate * dt
+        s.roll = np.clip(s.roll + np.clip((bank_cmd - s.roll) * settle, -max_change, max_change),
+                         -cfg.max_bank, cfg.max_bank)
 
         accel = np.clip((self._airspeed_ref - s.airspeed) / cfg.airspeed_time_constant,
                         -cfg.max_acceleration, cfg.max_acceleration)

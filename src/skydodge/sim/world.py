@@ -26,7 +26,7 @@ import numpy as np
 from skydodge.geometry import body_to_world, project, world_to_camera
 from skydodge.sim.camera import PinholeCamera
 from skydodge.sim.encounters import NMAC_HORIZONTAL_M, NMAC_VERTICAL_M, EncounterSpec
-from skydodge.sim.intruders import CATALOGUE, IntruderKind, IntruderTrack
+from skydodge.sim.intruders import CATALOGUE, KINDS, IntruderTrack
 from skydodge.sim.ownship import KinematicOwnship, OwnshipModel
 from skydodge.sim.shapes import projected_area
 
@@ -59,7 +59,7 @@ def intruder_track(specs: list[EncounterSpec]) -> IntruderTrack:
         else:
             start[i] = np.inf
     return IntruderTrack(
-        kind=np.array([s.intruder.kind.value for s in specs]),
+        kind=np.array([KINDS.index(s.intruder.kind) for s in specs]),
         start_position=np.array([[s.intruder.north_m, s.intruder.east_m, -s.intruder.altitude_m]
                                  for s in specs]),
         heading=np.radians([s.intruder.heading_deg for s in specs]),
@@ -210,10 +210,11 @@ class EncounterWorld:
         direction_body = np.einsum("nji,nj->ni", self.intruder_attitude(),
                                    -line_of_sight / range_m[:, None])
         area_m2 = np.zeros(len(range_m))
-        for kind in np.unique(self.track.kind):
-            rows = self.track.kind == kind
-            for primitive in CATALOGUE[IntruderKind(kind)].shape():
-                area_m2[rows] += projected_area(primitive, direction_body[rows])
+        for code, kind in enumerate(KINDS):
+            rows = self.track.kind == code
+            if rows.any():
+                area_m2[rows] = sum(projected_area(primitive, direction_body[rows])
+                                    for primitive in CATALOGUE[kind].shape())
         in_front = depth > 0
         safe_depth = np.where(in_front, depth, 1.0)
         area_px = np.where(in_front, area_m2 * (self.camera.focal_px / safe_depth) ** 2, 0.0)
