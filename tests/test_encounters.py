@@ -22,25 +22,38 @@ from skydodge.sim.intruders import IntruderKind
 
 def straight_line_miss(spec):
     """Closed-form CPA of the two straight, level flights a spec describes."""
+
     def velocity(heading_deg, speed):
         psi = np.radians(heading_deg)
         return speed * np.array([np.cos(psi), np.sin(psi)])
 
-    p = np.array([spec.intruder.north_m - spec.ownship.north_m,
-                  spec.intruder.east_m - spec.ownship.east_m])
-    v = (velocity(spec.intruder.heading_deg, spec.intruder.speed)
-         - velocity(spec.ownship.heading_deg, spec.ownship.airspeed))
+    p = np.array(
+        [spec.intruder.north_m - spec.ownship.north_m, spec.intruder.east_m - spec.ownship.east_m]
+    )
+    v = velocity(spec.intruder.heading_deg, spec.intruder.speed) - velocity(
+        spec.ownship.heading_deg, spec.ownship.airspeed
+    )
     t = -p @ v / (v @ v)
     return t, np.linalg.norm(p + v * t)
 
 
 @pytest.mark.parametrize("relative_heading", [180.0, 120.0, -60.0, 5.0])
 def test_spec_from_cpa_passes_at_the_designed_miss(relative_heading):
-    cpa = CPA(time_s=20.0, horizontal_miss_m=35.0, vertical_miss_m=-8.0,
-              relative_heading_deg=relative_heading, side=-1)
+    cpa = CPA(
+        time_s=20.0,
+        horizontal_miss_m=35.0,
+        vertical_miss_m=-8.0,
+        relative_heading_deg=relative_heading,
+        side=-1,
+    )
     speed = 10.0 if abs(relative_heading) < 30 else 40.0
-    spec = spec_from_cpa("t", OwnshipInit(heading_deg=33.0), IntruderKind.FIXED_WING
-                         if speed == 40.0 else IntruderKind.MULTIROTOR, speed, cpa)
+    spec = spec_from_cpa(
+        "t",
+        OwnshipInit(heading_deg=33.0),
+        IntruderKind.FIXED_WING if speed == 40.0 else IntruderKind.MULTIROTOR,
+        speed,
+        cpa,
+    )
     t, miss = straight_line_miss(spec)
     assert t == pytest.approx(20.0) and miss == pytest.approx(35.0)
     assert spec.intruder.altitude_m == pytest.approx(spec.ownship.altitude_m - 8.0)
@@ -65,8 +78,9 @@ def test_same_seed_same_suite_and_json_round_trip(tmp_path):
 
 
 def test_generator_honours_fraction_kinds_and_visibility():
-    config = GeneratorConfig(colliding_fraction=0.25, intruders=[IntruderKind.BIRD],
-                             geometries=[Geometry.CROSSING_LEFT])
+    config = GeneratorConfig(
+        colliding_fraction=0.25, intruders=[IntruderKind.BIRD], geometries=[Geometry.CROSSING_LEFT]
+    )
     suite = generate_suite("b", 200, seed=1, config=config)
     colliding = np.mean([spec.nmac_unequipped for spec in suite.encounters])
     assert colliding == pytest.approx(0.25, abs=0.08)
@@ -77,8 +91,12 @@ def test_generator_honours_fraction_kinds_and_visibility():
 
 
 def test_crossing_from_the_left_starts_on_the_left_of_the_image():
-    suite = generate_suite("c", 30, seed=2, config=GeneratorConfig(
-        colliding_fraction=1.0, geometries=[Geometry.CROSSING_LEFT]))
+    suite = generate_suite(
+        "c",
+        30,
+        seed=2,
+        config=GeneratorConfig(colliding_fraction=1.0, geometries=[Geometry.CROSSING_LEFT]),
+    )
     for spec in suite.encounters:
         psi = np.radians(spec.ownship.heading_deg)
         offset = np.array([spec.intruder.north_m, spec.intruder.east_m])
@@ -87,21 +105,21 @@ def test_crossing_from_the_left_starts_on_the_left_of_the_image():
 
 def test_bad_files_are_reported_by_name(tmp_path):
     missing = tmp_path / "nope.json"
-    with pytest.raises(EncounterError, match="nope.json"):
+    with pytest.raises(EncounterError, match=r"nope\.json"):
         load_suite(missing)
     broken = tmp_path / "broken.json"
     broken.write_text("{not json")
-    with pytest.raises(EncounterError, match="broken.json"):
+    with pytest.raises(EncounterError, match=r"broken\.json"):
         load_suite(broken)
     suite = json.loads(generate_suite("d", 2, seed=3).model_dump_json())
     suite["encounters"][1]["intruder"]["speed"] = -5
     invalid = tmp_path / "invalid.json"
     invalid.write_text(json.dumps(suite))
-    with pytest.raises(EncounterError, match=r"invalid.json[\s\S]*encounters.1.intruder.speed"):
+    with pytest.raises(EncounterError, match=r"invalid\.json[\s\S]*encounters.1.intruder.speed"):
         load_suite(invalid)
     spec = tmp_path / "spec.json"
     spec.write_text(json.dumps({"name": "x"}))
-    with pytest.raises(EncounterError, match="spec.json"):
+    with pytest.raises(EncounterError, match=r"spec\.json"):
         load_spec(spec)
     with pytest.raises(EncounterError, match="unknown suite"):
         resolve_suite("no-such-suite")

@@ -14,8 +14,7 @@ from skydodge.sim.intruders import IntruderKind
 
 
 def head_on(miss=0.0, kind=IntruderKind.FIXED_WING, speed=30.0, t_cpa=15.0):
-    cpa = CPA(time_s=t_cpa, horizontal_miss_m=miss, vertical_miss_m=0.0,
-              relative_heading_deg=180.0)
+    cpa = CPA(time_s=t_cpa, horizontal_miss_m=miss, vertical_miss_m=0.0, relative_heading_deg=180.0)
     return spec_from_cpa("head-on", OwnshipInit(), kind, speed, cpa)
 
 
@@ -98,7 +97,7 @@ def test_vector_env_autoresets_and_matches_spaces():
     assert observation.shape == (64, 9) and env.observation_space.contains(observation)
     ended = 0
     for _ in range(600):
-        observation, reward, terminated, truncated, infos = env.step(env.action_space.sample())
+        observation, _, terminated, truncated, infos = env.step(env.action_space.sample())
         assert env.observation_space.contains(observation)
         if "final_info" in infos:
             ended += int(infos["_final_info"].sum())
@@ -119,11 +118,27 @@ def test_vector_env_is_deterministic_for_a_seed():
 def test_invalid_configs_and_options_fail_clearly():
     with pytest.raises(ConfigError, match="frame_rate_hz"):
         validate(EnvConfig, {"frame_rate_hz": 0}, "env.toml")
-    with pytest.raises(ConfigError, match="camera.hfov_deg"):
+    with pytest.raises(ConfigError, match=r"camera\.hfov_deg"):
         validate(EnvConfig, {"camera": {"hfov_deg": 200}}, "env.toml")
     with pytest.raises(EnvError, match="index"):
         AvoidEnv().reset(seed=0, options={"index": 3})
     with pytest.raises(EnvError, match="render_mode"):
         AvoidEnv(render_mode="human")
+    with pytest.raises(ConfigError, match="ownship_airspeed 25 m/s is outside the JSBSim"):
+        validate(EnvConfig, {"backend": "jsbsim"}, "env.toml")
+    jsbsim = EnvConfig(backend="jsbsim", generator={"ownship_airspeed": 50.0})
     with pytest.raises(EnvError, match="JSBSim"):
-        AvoidTask(EnvConfig(backend="jsbsim"), num=4)
+        AvoidTask(jsbsim, num=4)
+
+
+def test_jsbsim_backend_flies_an_episode_that_turns_away():
+    config = EnvConfig(backend="jsbsim", generator={"ownship_airspeed": 50.0})
+    env = AvoidEnv(config)
+    observation, _ = env.reset(seed=2)
+    assert env.observation_space.contains(observation)
+    for _ in range(30):
+        observation, reward, terminated, truncated, _ = env.step(np.array([1.0, 1.0], np.float32))
+        assert np.isfinite(reward)
+        if terminated or truncated:
+            break
+    assert observation[7] > 0.5  # banked hard right, as commanded

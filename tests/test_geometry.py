@@ -59,8 +59,9 @@ def test_known_point_projects_to_expected_pixel():
     np.testing.assert_allclose(uv, [-100 * focal / 10, 5 * focal / 10])
     # A camera facing south has it behind.
     south = body_to_world(0.0, 0.0, np.pi)
-    assert np.all(np.isnan(project(world_to_camera(np.array([100.0, 10, 5]), np.zeros(3), south),
-                                   focal)[0]))
+    assert np.all(
+        np.isnan(project(world_to_camera(np.array([100.0, 10, 5]), np.zeros(3), south), focal)[0])
+    )
 
 
 def test_points_behind_the_camera_have_no_image():
@@ -83,8 +84,9 @@ def test_uv_to_pixel_puts_the_image_centre_between_the_middle_pixels():
 
 
 def test_wrap_angle_takes_the_short_way():
-    np.testing.assert_allclose(wrap_angle(np.array([3 * np.pi / 2, -3 * np.pi / 2, 0.1])),
-                               [-np.pi / 2, np.pi / 2, 0.1])
+    np.testing.assert_allclose(
+        wrap_angle(np.array([3 * np.pi / 2, -3 * np.pi / 2, 0.1])), [-np.pi / 2, np.pi / 2, 0.1]
+    )
 
 
 def test_focal_length_rejects_impossible_fov():

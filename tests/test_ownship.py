@@ -36,8 +36,9 @@ def test_turn_circle_radius_matches_closed_form():
         positions.append(model.state.position[0, :2].copy())
     x, y = np.array(positions[100:]).T
     # Algebraic circle fit: x² + y² = 2 a x + 2 b y + c.
-    (a, b, c), *_ = np.linalg.lstsq(np.column_stack([2 * x, 2 * y, np.ones_like(x)]),
-                                    x**2 + y**2, rcond=None)
+    (a, b, c), *_ = np.linalg.lstsq(
+        np.column_stack([2 * x, 2 * y, np.ones_like(x)]), x**2 + y**2, rcond=None
+    )
     radius = np.sqrt(c + a**2 + b**2)
     assert radius == pytest.approx(25.0**2 / (GRAVITY * np.tan(bank)), rel=0.005)
 
@@ -59,8 +60,7 @@ def test_roll_response_is_first_order_with_rate_limit():
 
 def test_bank_is_limited_by_reference_and_airframe():
     heading = np.zeros(3)
-    command = bank_command(heading, np.full(3, 1.0), np.array([0.1, 0.3, 2.0]), 2.0,
-                           np.radians(35))
+    command = bank_command(heading, np.full(3, 1.0), np.array([0.1, 0.3, 2.0]), 2.0, np.radians(35))
     np.testing.assert_allclose(command, [0.1, 0.3, np.radians(35)])
     assert bank_command(np.array([0.0]), np.array([-1.0]), np.array([0.2]), 2.0, 1.0)[0] == -0.2
     # Only the magnitude of φ_ref matters; the heading error chooses the direction.

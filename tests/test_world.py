@@ -37,8 +37,7 @@ def test_unequipped_encounters_pass_at_the_designed_miss_distance():
 
 def test_a_pass_between_two_frames_is_not_missed():
     # Head-on at 85 m/s closing, dead centre: frames 0.5 s apart straddle the collision.
-    cpa = CPA(time_s=10.25, horizontal_miss_m=0.0, vertical_miss_m=0.0,
-              relative_heading_deg=180.0)
+    cpa = CPA(time_s=10.25, horizontal_miss_m=0.0, vertical_miss_m=0.0, relative_heading_deg=180.0)
     spec = spec_from_cpa("fast", OwnshipInit(), IntruderKind.FIXED_WING, 60.0, cpa)
     world = fly_unequipped([spec], dt=0.5)
     assert world.min_separation[0] == pytest.approx(0.0, abs=1e-6)
@@ -48,8 +47,9 @@ def test_a_pass_between_two_frames_is_not_missed():
 def test_segment_closest_point():
     closest = segment_closest(np.array([[-5.0, 2.0]]), np.array([[5.0, 2.0]]))
     np.testing.assert_allclose(closest, [[0.0, 2.0]])
-    np.testing.assert_allclose(segment_closest(np.array([[1.0, 1.0]]), np.array([[3.0, 1.0]])),
-                               [[1.0, 1.0]])
+    np.testing.assert_allclose(
+        segment_closest(np.array([[1.0, 1.0]]), np.array([[3.0, 1.0]])), [[1.0, 1.0]]
+    )
 
 
 def test_obstacle_state_matches_projection_and_area():
@@ -62,7 +62,9 @@ def test_obstacle_state_matches_projection_and_area():
     # The kinematic ownship flies level at its trim pitch; check against the pinhole directly.
     camera_position, camera_to_world = world.camera_pose()
     uv, depth = camera.project(world.intruder_position[:, None], camera_position, camera_to_world)
-    assert obstacle.u[0] == pytest.approx(uv[0, 0, 0]) and obstacle.v[0] == pytest.approx(uv[0, 0, 1])
+    assert obstacle.u[0] == pytest.approx(uv[0, 0, 0]) and obstacle.v[0] == pytest.approx(
+        uv[0, 0, 1]
+    )
     # 5 m above at 1.1 km is 0.26° up, less than the 2° trim pitch: below the image centre.
     assert obstacle.v[0] > 0
     direction = -(world.intruder_position[0] - camera_position[0])
@@ -74,8 +76,12 @@ def test_obstacle_state_matches_projection_and_area():
 
 
 def test_receding_intruder_leaves_the_image_and_nmac_needs_both_separations():
-    cpa = CPA(time_s=10.0, horizontal_miss_m=NMAC_HORIZONTAL_M - 20, vertical_miss_m=40.0,
-              relative_heading_deg=180.0)
+    cpa = CPA(
+        time_s=10.0,
+        horizontal_miss_m=NMAC_HORIZONTAL_M - 20,
+        vertical_miss_m=40.0,
+        relative_heading_deg=180.0,
+    )
     spec = spec_from_cpa("above", OwnshipInit(), IntruderKind.MULTIROTOR, 10.0, cpa)
     world = fly_unequipped([spec])
     assert not world.nmac[0]  # inside 500 ft horizontally but 40 m above

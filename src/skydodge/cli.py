@@ -17,16 +17,23 @@ from rich.table import Table
 from skydodge.config import atomic_write_text, load_toml
 from skydodge.errors import SkydodgeError
 
-app = typer.Typer(no_args_is_help=True, add_completion=False,
-                  help="See a flying obstacle through one forward camera, track it, avoid it.")
+app = typer.Typer(
+    no_args_is_help=True,
+    add_completion=False,
+    help="See a flying obstacle through one forward camera, track it, avoid it.",
+)
 sim_app = typer.Typer(no_args_is_help=True, help="Encounter suites and rendered encounters.")
 bench_app = typer.Typer(no_args_is_help=True, help="Performance measurements.")
 app.add_typer(sim_app, name="sim")
 app.add_typer(bench_app, name="bench")
 console = Console()
 
-ConfigOption = Annotated[Path | None, typer.Option(
-    "--config", help="TOML file with an [EnvConfig] (camera, airframe, render, reward …).")]
+ConfigOption = Annotated[
+    Path | None,
+    typer.Option(
+        "--config", help="TOML file with an [EnvConfig] (camera, airframe, render, reward …)."
+    ),
+]
 
 
 def env_config(path: Path | None):
@@ -43,9 +50,11 @@ def print_summary(summary: dict, title: str) -> None:
 
 
 @app.command()
-def demo(out: Annotated[Path, typer.Option(help="Output folder.")] = Path("out/demo"),
-         seed: Annotated[int, typer.Option(help="Seed of the encounter and the renderer.")] = 0,
-         config: ConfigOption = None) -> None:
+def demo(
+    out: Annotated[Path, typer.Option(help="Output folder.")] = Path("out/demo"),
+    seed: Annotated[int, typer.Option(help="Seed of the encounter and the renderer.")] = 0,
+    config: ConfigOption = None,
+) -> None:
     """Fly one colliding encounter unequipped and write its camera video and summary.
 
     (The closed-loop issue turns this into the full vision-agent demo.)
@@ -73,8 +82,10 @@ def sim_suite(
     count: Annotated[int, typer.Option(min=1, help="Number of encounters.")] = 100,
     seed: Annotated[int, typer.Option(help="Generator seed.")] = 0,
     colliding_fraction: Annotated[float, typer.Option(min=0.0, max=1.0)] = 0.5,
-    intruders: Annotated[list[str] | None, typer.Option(
-        help="Intruder kinds to draw (repeat): fixed_wing, multirotor, bird.")] = None,
+    intruders: Annotated[
+        list[str] | None,
+        typer.Option(help="Intruder kinds to draw (repeat): fixed_wing, multirotor, bird."),
+    ] = None,
     name: Annotated[str | None, typer.Option(help="Suite name (default: the file stem).")] = None,
 ) -> None:
     """Write a Monte Carlo encounter suite drawn from CPA geometry."""

@@ -36,10 +36,18 @@ def body_to_world(roll, pitch, yaw) -> np.ndarray:
     written out in closed form because it sits on the simulator's hot path, where it is about
     twenty times faster than building ``Rotation`` objects; the tests hold it to SciPy.
     """
-    roll, pitch, yaw = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in (roll, pitch, yaw)))
-    cr, sr, cp, sp, cy, sy = (np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch),
-                              np.cos(yaw), np.sin(yaw))
-    matrix = np.empty(roll.shape + (3, 3))
+    roll, pitch, yaw = np.broadcast_arrays(
+        *(np.asarray(a, dtype=float) for a in (roll, pitch, yaw))
+    )
+    cr, sr, cp, sp, cy, sy = (
+        np.cos(roll),
+        np.sin(roll),
+        np.cos(pitch),
+        np.sin(pitch),
+        np.cos(yaw),
+        np.sin(yaw),
+    )
+    matrix = np.empty((*roll.shape, 3, 3))
     matrix[..., 0, 0] = cy * cp
     matrix[..., 0, 1] = cy * sp * sr - sy * cr
     matrix[..., 0, 2] = cy * sp * cr + sy * sr
@@ -95,7 +103,7 @@ def project(points_camera: np.ndarray, focal_px: float) -> tuple[np.ndarray, np.
 def camera_rays(uv: np.ndarray, focal_px: float) -> np.ndarray:
     """Unit ray directions in the camera frame through centred image coordinates ``uv`` (…, 2)."""
     uv = np.asarray(uv, dtype=float)
-    rays = np.concatenate([np.full(uv.shape[:-1] + (1,), focal_px), uv], axis=-1)
+    rays = np.concatenate([np.full((*uv.shape[:-1], 1), focal_px), uv], axis=-1)
     return rays / np.linalg.norm(rays, axis=-1, keepdims=True)
 
 

@@ -104,8 +104,10 @@ def pybullet_rate(seconds: float, width: int = 320, height: int = 240) -> float:
         import pybullet
         import pybullet_data
     except ImportError:
-        raise SkydodgeError("the PyBullet peer is not installed; install the dev group "
-                            "(`uv sync`) to run `skydodge bench sim`") from None
+        raise SkydodgeError(
+            "the PyBullet peer is not installed; install the dev group "
+            "(`uv sync`) to run `skydodge bench sim`"
+        ) from None
     from skydodge.sim.intruders import fixed_wing_shape
 
     client = pybullet.connect(pybullet.DIRECT)
@@ -114,24 +116,40 @@ def pybullet_rate(seconds: float, width: int = 320, height: int = 240) -> float:
         pybullet.loadURDF("plane.urdf", globalScaling=100.0, physicsClientId=client)
         for part in fixed_wing_shape():
             if part.kind == "box":
-                shape = pybullet.createVisualShape(pybullet.GEOM_BOX,
-                                                   halfExtents=part.half_extents.tolist(),
-                                                   physicsClientId=client)
+                shape = pybullet.createVisualShape(
+                    pybullet.GEOM_BOX,
+                    halfExtents=part.half_extents.tolist(),
+                    physicsClientId=client,
+                )
             else:  # an ellipsoid: a unit-sphere mesh scaled per axis
-                shape = pybullet.createVisualShape(pybullet.GEOM_MESH, fileName="sphere_smooth.obj",
-                                                   meshScale=part.half_extents.tolist(),
-                                                   physicsClientId=client)
-            pybullet.createMultiBody(baseVisualShapeIndex=shape,
-                                     basePosition=(part.centre * [1, -1, -1] + [60, 0, 150]).tolist(),
-                                     physicsClientId=client)
+                shape = pybullet.createVisualShape(
+                    pybullet.GEOM_MESH,
+                    fileName="sphere_smooth.obj",
+                    meshScale=part.half_extents.tolist(),
+                    physicsClientId=client,
+                )
+            pybullet.createMultiBody(
+                baseVisualShapeIndex=shape,
+                basePosition=(part.centre * [1, -1, -1] + [60, 0, 150]).tolist(),
+                physicsClientId=client,
+            )
         view = pybullet.computeViewMatrix([0, 0, 150], [1, 0, 150], [0, 0, 1])
         projection = pybullet.computeProjectionMatrixFOV(
             fov=float(np.degrees(2 * np.arctan(np.tan(np.radians(30)) * height / width))),
-            aspect=width / height, nearVal=0.5, farVal=20000.0)
+            aspect=width / height,
+            nearVal=0.5,
+            farVal=20000.0,
+        )
 
         def work() -> int:
-            pybullet.getCameraImage(width, height, view, projection,
-                                    renderer=pybullet.ER_TINY_RENDERER, physicsClientId=client)
+            pybullet.getCameraImage(
+                width,
+                height,
+                view,
+                projection,
+                renderer=pybullet.ER_TINY_RENDERER,
+                physicsClientId=client,
+            )
             return 1
 
         return rate(work, seconds)
@@ -139,13 +157,16 @@ def pybullet_rate(seconds: float, width: int = 320, height: int = 240) -> float:
         pybullet.disconnect(client)
 
 
-def run_sim_benchmark(seconds: float = 3.0, num_envs: int = 8192, batch: int = 64,
-                      progress: bool = False) -> dict[str, float]:
+def run_sim_benchmark(
+    seconds: float = 3.0, num_envs: int = 8192, batch: int = 64, progress: bool = False
+) -> dict[str, float]:
     """All figures of this benchmark, measured in one run (module docstring)."""
-    steps = [("sim_steps_per_s", lambda: single_env_rate(seconds)),
-             ("sim_steps_per_s_batched", lambda: vector_env_rate(seconds, num_envs)),
-             ("render", lambda: render_rates(seconds, batch)),
-             ("pybullet_tiny_fps", lambda: pybullet_rate(seconds))]
+    steps = [
+        ("sim_steps_per_s", lambda: single_env_rate(seconds)),
+        ("sim_steps_per_s_batched", lambda: vector_env_rate(seconds, num_envs)),
+        ("render", lambda: render_rates(seconds, batch)),
+        ("pybullet_tiny_fps", lambda: pybullet_rate(seconds)),
+    ]
     results: dict[str, float] = {}
     with Progress(transient=True, disable=not progress) as bar:
         task = bar.add_task("benchmarking", total=len(steps))
@@ -157,7 +178,8 @@ def run_sim_benchmark(seconds: float = 3.0, num_envs: int = 8192, batch: int = 6
             else:
                 results[name] = value
             bar.advance(task)
-    results["render_batched_vs_pybullet"] = (results["render_fps_batched"]
-                                             / results["pybullet_tiny_fps"])
+    results["render_batched_vs_pybullet"] = (
+        results["render_fps_batched"] / results["pybullet_tiny_fps"]
+    )
     results |= {"num_envs": num_envs, "render_batch": batch}
     return results

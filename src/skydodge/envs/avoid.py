@@ -40,7 +40,7 @@ from typing import Any, Literal
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from skydodge.config import StrictModel
 from skydodge.errors import EnvError
@@ -76,8 +76,11 @@ class EnvConfig(StrictModel):
     max_heading_change_deg: float = Field(90.0, gt=0, le=180, description="Δψ_max")
     backend: Literal["kinematic", "jsbsim"] = "kinematic"
     suite: str | None = Field(None, description="named suite or suite file; None: random draws")
-    terminate_on_nmac: bool = Field(True, description="end the episode at an NMAC; False flies "
-                                    "on to measure the true miss distance (evaluation, videos)")
+    terminate_on_nmac: bool = Field(
+        True,
+        description="end the episode at an NMAC; False flies "
+        "on to measure the true miss distance (evaluation, videos)",
+    )
     camera: CameraConfig = Field(default_factory=CameraConfig)
     airframe: AirframeConfig = Field(default_factory=AirframeConfig)
     render: RenderConfig = Field(default_factory=RenderConfig)
@@ -87,6 +90,22 @@ class EnvConfig(StrictModel):
     @property
     def dt(self) -> float:
         return 1.0 / self.frame_rate_hz
+
+    @model_validator(mode="after")
+    def _airspeed_in_envelope(self) -> EnvConfig:
+        """The JSBSim Cessna cannot fly the small UAV's 25 m/s: say so before any episode."""
+        if self.backend == "jsbsim":
+            from skydodge.sim.jsbsim_ownship import ENVELOPES
+
+            envelope = ENVELOPES["c172x"]
+            speed = self.generator.ownship_airspeed
+            if not envelope.minimum <= speed <= envelope.maximum:
+                raise ValueError(
+                    f"generator.ownship_airspeed {speed:g} m/s is outside the JSBSim c172x "
+                    f"envelope [{envelope.minimum:g}, {envelope.maximum:g}] m/s; set it to "
+                    f"about {envelope.cruise:g} for backend = 'jsbsim'"
+                )
+        return self
 
 
 def make_ownship(config: EnvConfig) -> OwnshipModel:
@@ -147,8 +166,10 @@ class AvoidTask:
         if not np.all(np.isfinite(action)):
             raise EnvError(f"actions must be finite, got {action.tolist()}")
         action = np.clip(action, -1.0, 1.0)
-        heading_ref = wrap_angle(self.world.mission_heading
-                                 + action[:, 0] * np.radians(self.config.max_heading_change_deg))
+        heading_ref = wrap_angle(
+            self.world.mission_heading
+            + action[:, 0] * np.radians(self.config.max_heading_change_deg)
+        )
         bank_ref = 0.5 * (action[:, 1] + 1.0) * self.config.airframe.max_bank
         return heading_ref, bank_ref
 
@@ -164,10 +185,13 @@ class AvoidTask:
         self._failed = failed.copy()
         goal = world.seen & ~world.obstacle.visible & (world.range_rate > 0) & ~failed
         bank = world.ownship.state.roll / self.config.airframe.max_bank
-        reward = (cfg.margin_gain * (current["margin"] - previous["margin"])
-                  - cfg.size_gain * (current["size"] - previous["size"])
-                  - cfg.effort_gain * bank**2
-                  + cfg.goal_reward * goal - cfg.nmac_penalty * newly_failed)
+        reward = (
+            cfg.margin_gain * (current["margin"] - previous["margin"])
+            - cfg.size_gain * (current["size"] - previous["size"])
+            - cfg.effort_gain * bank**2
+            + cfg.goal_reward * goal
+            - cfg.nmac_penalty * newly_failed
+        )
         terminated = goal | (failed & self.config.terminate_on_nmac)
         truncated = world.finished & ~terminated
         return self._observation(current, previous), reward, terminated, truncated, goal
@@ -184,8 +208,13 @@ class AvoidTask:
         self._exit_uv[seen_now] = exit_uv[seen_now]
         uv = np.where(seen_now[:, None], uv, self._exit_uv)
         size = np.log1p(obstacle.pixels) / self._log_image_size
-        return {"uv": uv, "size": size, "margin": np.max(np.abs(uv), axis=1),
-                "log_pixels": np.log1p(obstacle.pixels), "visible": seen_now}
+        return {
+            "uv": uv,
+            "size": size,
+            "margin": np.max(np.abs(uv), axis=1),
+            "log_pixels": np.log1p(obstacle.pixels),
+            "visible": seen_now,
+        }
 
     def _observation(self, current: dict, previous: dict) -> np.ndarray:
         both = current["visible"] & previous["visible"]
@@ -194,11 +223,17 @@ class AvoidTask:
         looming = np.where(both, (current["log_pixels"] - previous["log_pixels"]) / dt, 0.0)
         own = self.world.ownship.state
         heading = wrap_angle(own.yaw - self.world.mission_heading) / np.pi
-        observation = np.column_stack([
-            current["uv"], current["size"], np.clip(rates, -RATE_LIMIT, RATE_LIMIT),
-            np.clip(looming, -RATE_LIMIT, RATE_LIMIT), current["visible"],
-            np.clip(own.roll / self.config.airframe.max_bank, -1, 1), heading,
-        ])
+        observation = np.column_stack(
+            [
+                current["uv"],
+                current["size"],
+                np.clip(rates, -RATE_LIMIT, RATE_LIMIT),
+                np.clip(looming, -RATE_LIMIT, RATE_LIMIT),
+                current["visible"],
+                np.clip(own.roll / self.config.airframe.max_bank, -1, 1),
+                heading,
+            ]
+        )
         return observation.astype(np.float32)
 
     def info(self, row: int) -> dict[str, Any]:
@@ -207,15 +242,18 @@ class AvoidTask:
         return {
             "encounter": world.specs[row].name,
             "time_s": float(world.time[row]),
-            "u": float(obstacle.u[row]), "v": float(obstacle.v[row]),
-            "pixels": float(obstacle.pixels[row]), "visible": bool(obstacle.visible[row]),
+            "u": float(obstacle.u[row]),
+            "v": float(obstacle.v[row]),
+            "pixels": float(obstacle.pixels[row]),
+            "visible": bool(obstacle.visible[row]),
             "range_m": float(obstacle.range_m[row]),
             "horizontal_separation_m": float(np.linalg.norm(world.relative[row, :2])),
             "vertical_separation_m": float(abs(world.relative[row, 2])),
             "min_horizontal_m": float(world.min_horizontal[row]),
             "min_vertical_m": float(world.min_vertical[row]),
             "min_separation_m": float(world.min_separation[row]),
-            "nmac": bool(world.nmac[row]), "collision": bool(world.collision[row]),
+            "nmac": bool(world.nmac[row]),
+            "collision": bool(world.collision[row]),
         }
 
 
@@ -252,8 +290,13 @@ class AvoidEnv(gym.Env):
         observation, reward, terminated, truncated, goal = self.task.step(action)
         self._record()
         info = self._info() | {"goal": bool(goal[0])}
-        return (self._observe(observation), float(reward[0]), bool(terminated[0]),
-                bool(truncated[0]), info)
+        return (
+            self._observe(observation),
+            float(reward[0]),
+            bool(terminated[0]),
+            bool(truncated[0]),
+            info,
+        )
 
     def _observe(self, state_observation: np.ndarray):
         return state_observation[0]
@@ -263,14 +306,16 @@ class AvoidEnv(gym.Env):
 
     def _record(self) -> None:
         world = self.task.world
-        self._trajectory.append((world.ownship.state.position[0].copy(),
-                                 world.intruder_position[0].copy()))
+        self._trajectory.append(
+            (world.ownship.state.position[0].copy(), world.intruder_position[0].copy())
+        )
 
     @property
     def renderer(self) -> Renderer:
         if self._renderer is None:
-            self._renderer = Renderer(self.task.camera, self.config.render,
-                                      seed=int(self.np_random.integers(1 << 31)))
+            self._renderer = Renderer(
+                self.task.camera, self.config.render, seed=int(self.np_random.integers(1 << 31))
+            )
         return self._renderer
 
     def render(self):
@@ -308,8 +353,12 @@ class AvoidVisionEnv(AvoidEnv):
         info = self.task.info(0)
         if self._frame is not None:
             truth = self._frame[1]
-            info |= {"mask_pixels": int(truth.pixels), "mask_centre_uv": tuple(truth.centre_uv),
-                     "bbox": truth.bbox, "above_horizon": bool(truth.above_horizon)}
+            info |= {
+                "mask_pixels": int(truth.pixels),
+                "mask_centre_uv": tuple(truth.centre_uv),
+                "bbox": truth.bbox,
+                "above_horizon": bool(truth.above_horizon),
+            }
         return info
 
     def render(self):

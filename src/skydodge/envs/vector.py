@@ -26,8 +26,9 @@ class AvoidVectorEnv(VectorEnv):
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP}
 
-    def __init__(self, num_envs: int, config: EnvConfig | None = None,
-                 pool_size: int = 512) -> None:
+    def __init__(
+        self, num_envs: int, config: EnvConfig | None = None, pool_size: int = 512
+    ) -> None:
         if num_envs < 1:
             raise EnvError(f"num_envs must be at least 1, got {num_envs}")
         self.config = config or EnvConfig()
@@ -69,14 +70,21 @@ class AvoidVectorEnv(VectorEnv):
             final_obs = np.full(self.num_envs, None, dtype=object)
             final_obs[done] = list(observation[done])
             ended = terminated | truncated
-            final_info = {"goal": goal, "nmac": world.nmac.copy(),
-                          "collision": world.collision.copy(),
-                          "min_separation_m": world.min_separation.copy(),
-                          "episode_return": self.episode_return.copy(),
-                          "episode_length": self.episode_length.copy()}
+            final_info = {
+                "goal": goal,
+                "nmac": world.nmac.copy(),
+                "collision": world.collision.copy(),
+                "min_separation_m": world.min_separation.copy(),
+                "episode_return": self.episode_return.copy(),
+                "episode_length": self.episode_length.copy(),
+            }
             final_info |= {f"_{key}": ended for key in list(final_info)}
-            infos = {"final_obs": final_obs, "_final_obs": ended,
-                     "final_info": final_info, "_final_info": ended}
+            infos = {
+                "final_obs": final_obs,
+                "_final_obs": ended,
+                "final_info": final_info,
+                "_final_info": ended,
+            }
             observation = observation.copy()
             observation[done] = self.task.reset(self._draw(done.size), rows=done)[done]
             self.episode_return[done] = 0.0

@@ -87,8 +87,10 @@ class IntruderInit(StrictModel):
             raise ValueError("weave_amplitude_m and weave_frequency_hz must have equal length")
         low, high = CATALOGUE[self.kind].speed_range
         if not 0.3 * low <= self.speed <= high:
-            raise ValueError(f"speed {self.speed} m/s is outside the {self.kind} envelope "
-                             f"[{0.3 * low:g}, {high:g}] m/s")
+            raise ValueError(
+                f"speed {self.speed} m/s is outside the {self.kind} envelope "
+                f"[{0.3 * low:g}, {high:g}] m/s"
+            )
         return self
 
 
@@ -122,12 +124,22 @@ class EncounterSpec(StrictModel):
     @property
     def nmac_unequipped(self) -> bool:
         """Would the unequipped ownship have a near mid-air collision in this encounter?"""
-        return (self.cpa.horizontal_miss_m < NMAC_HORIZONTAL_M
-                and abs(self.cpa.vertical_miss_m) < NMAC_VERTICAL_M)
+        return (
+            self.cpa.horizontal_miss_m < NMAC_HORIZONTAL_M
+            and abs(self.cpa.vertical_miss_m) < NMAC_VERTICAL_M
+        )
 
 
-def spec_from_cpa(name: str, ownship: OwnshipInit, kind: IntruderKind, speed: float, cpa: CPA,
-                  time_after_cpa_s: float = 12.0, seed: int = 0, **intruder_extra) -> EncounterSpec:
+def spec_from_cpa(
+    name: str,
+    ownship: OwnshipInit,
+    kind: IntruderKind,
+    speed: float,
+    cpa: CPA,
+    time_after_cpa_s: float = 12.0,
+    seed: int = 0,
+    **intruder_extra,
+) -> EncounterSpec:
     """Build the spec whose unequipped flight passes at exactly the given CPA (module docstring)."""
     psi_o = np.radians(ownship.heading_deg)
     psi_i = psi_o + np.radians(cpa.relative_heading_deg)
@@ -135,8 +147,10 @@ def spec_from_cpa(name: str, ownship: OwnshipInit, kind: IntruderKind, speed: fl
     v_int = speed * np.array([np.cos(psi_i), np.sin(psi_i)])
     v_rel = v_int - v_own
     if np.linalg.norm(v_rel) < 0.5:
-        raise EncounterError(f"encounter {name!r}: relative speed {np.linalg.norm(v_rel):.2f} m/s "
-                             "is too small for a closest point of approach")
+        raise EncounterError(
+            f"encounter {name!r}: relative speed {np.linalg.norm(v_rel):.2f} m/s "
+            "is too small for a closest point of approach"
+        )
     # Unit vector to the right of the relative motion (rotate v_r by +90° in the N–E plane).
     right = np.array([-v_rel[1], v_rel[0]]) / np.linalg.norm(v_rel)
     own_at_cpa = np.array([ownship.north_m, ownship.east_m]) + v_own * cpa.time_s
@@ -144,13 +158,26 @@ def spec_from_cpa(name: str, ownship: OwnshipInit, kind: IntruderKind, speed: fl
     int_start = int_at_cpa - v_int * cpa.time_s
     altitude = ownship.altitude_m + cpa.vertical_miss_m
     if altitude <= 0:
-        raise EncounterError(f"encounter {name!r}: the intruder would fly below ground "
-                             f"(altitude {altitude:.1f} m)")
-    intruder = IntruderInit(kind=kind, north_m=float(int_start[0]), east_m=float(int_start[1]),
-                            altitude_m=altitude, heading_deg=float(np.degrees(wrap_angle(psi_i))),
-                            speed=speed, **intruder_extra)
-    return EncounterSpec(name=name, seed=seed, duration_s=cpa.time_s + time_after_cpa_s,
-                         ownship=ownship, intruder=intruder, cpa=cpa)
+        raise EncounterError(
+            f"encounter {name!r}: the intruder would fly below ground (altitude {altitude:.1f} m)"
+        )
+    intruder = IntruderInit(
+        kind=kind,
+        north_m=float(int_start[0]),
+        east_m=float(int_start[1]),
+        altitude_m=altitude,
+        heading_deg=float(np.degrees(wrap_angle(psi_i))),
+        speed=speed,
+        **intruder_extra,
+    )
+    return EncounterSpec(
+        name=name,
+        seed=seed,
+        duration_s=cpa.time_s + time_after_cpa_s,
+        ownship=ownship,
+        intruder=intruder,
+        cpa=cpa,
+    )
 
 
 class GeneratorConfig(StrictModel):
@@ -159,28 +186,45 @@ class GeneratorConfig(StrictModel):
     colliding_fraction: float = Field(0.5, ge=0, le=1)
     intruders: list[IntruderKind] = Field(default_factory=lambda: list(IntruderKind))
     geometries: list[Geometry] = Field(
-        default_factory=lambda: [Geometry.HEAD_ON, Geometry.CROSSING_LEFT,
-                                 Geometry.CROSSING_RIGHT, Geometry.OVERTAKING, Geometry.RANDOM])
+        default_factory=lambda: [
+            Geometry.HEAD_ON,
+            Geometry.CROSSING_LEFT,
+            Geometry.CROSSING_RIGHT,
+            Geometry.OVERTAKING,
+            Geometry.RANDOM,
+        ]
+    )
     time_to_cpa_s: tuple[float, float] = (15.0, 35.0)
     colliding_horizontal_miss_m: tuple[float, float] = (0.0, 40.0)
     colliding_vertical_miss_m: tuple[float, float] = (-12.0, 12.0)
     safe_horizontal_miss_m: tuple[float, float] = (200.0, 500.0)
     safe_vertical_miss_m: tuple[float, float] = (45.0, 120.0)
-    safe_vertical_share: float = Field(0.3, ge=0, le=1, description="safe draws separated "
-                                       "vertically rather than horizontally")
+    safe_vertical_share: float = Field(
+        0.3, ge=0, le=1, description="safe draws separated vertically rather than horizontally"
+    )
     ownship_altitude_m: tuple[float, float] = (150.0, 600.0)
     ownship_airspeed: float = Field(25.0, gt=0)
     manoeuvre_probability: float = Field(0.15, ge=0, le=1)
     time_after_cpa_s: float = Field(12.0, gt=0)
     camera_hfov_deg: float = Field(60.0, gt=0, lt=180)
     camera_vfov_deg: float = Field(46.8, gt=0, lt=180)
-    visible_margin: float = Field(0.85, gt=0, le=1, description="line of sight must stay within "
-                                  "this fraction of the half field of view")
+    visible_margin: float = Field(
+        0.85,
+        gt=0,
+        le=1,
+        description="line of sight must stay within this fraction of the half field of view",
+    )
 
     @model_validator(mode="after")
     def _ranges_ordered(self) -> GeneratorConfig:
-        for name in ("time_to_cpa_s", "colliding_horizontal_miss_m", "colliding_vertical_miss_m",
-                     "safe_horizontal_miss_m", "safe_vertical_miss_m", "ownship_altitude_m"):
+        for name in (
+            "time_to_cpa_s",
+            "colliding_horizontal_miss_m",
+            "colliding_vertical_miss_m",
+            "safe_horizontal_miss_m",
+            "safe_vertical_miss_m",
+            "ownship_altitude_m",
+        ):
             low, high = getattr(self, name)
             if low > high:
                 raise ValueError(f"{name}: lower bound {low} exceeds upper bound {high}")
@@ -205,10 +249,12 @@ def line_of_sight_in_view(spec: EncounterSpec, times: np.ndarray, config: Genera
     """Is the intruder inside the (level) camera's field of view at all the given times?"""
     psi_o = np.radians(spec.ownship.heading_deg)
     psi_i = np.radians(spec.intruder.heading_deg)
-    own = (np.array([spec.ownship.north_m, spec.ownship.east_m])
-           + spec.ownship.airspeed * np.outer(times, [np.cos(psi_o), np.sin(psi_o)]))
-    intruder = (np.array([spec.intruder.north_m, spec.intruder.east_m])
-                + spec.intruder.speed * np.outer(times, [np.cos(psi_i), np.sin(psi_i)]))
+    own = np.array([spec.ownship.north_m, spec.ownship.east_m]) + spec.ownship.airspeed * np.outer(
+        times, [np.cos(psi_o), np.sin(psi_o)]
+    )
+    intruder = np.array(
+        [spec.intruder.north_m, spec.intruder.east_m]
+    ) + spec.intruder.speed * np.outer(times, [np.cos(psi_i), np.sin(psi_i)])
     offset = intruder - own
     forward = offset @ np.array([np.cos(psi_o), np.sin(psi_o)])
     right = offset @ np.array([-np.sin(psi_o), np.cos(psi_o)])
@@ -217,11 +263,14 @@ def line_of_sight_in_view(spec: EncounterSpec, times: np.ndarray, config: Genera
         return False
     half_h = config.visible_margin * np.tan(np.radians(config.camera_hfov_deg) / 2)
     half_v = config.visible_margin * np.tan(np.radians(config.camera_vfov_deg) / 2)
-    return bool(np.all(np.abs(right / forward) <= half_h) and np.all(np.abs(up / forward) <= half_v))
+    return bool(
+        np.all(np.abs(right / forward) <= half_h) and np.all(np.abs(up / forward) <= half_v)
+    )
 
 
-def draw_encounter(index: int, rng: np.random.Generator, config: GeneratorConfig,
-                   name_prefix: str = "mc") -> EncounterSpec:
+def draw_encounter(
+    index: int, rng: np.random.Generator, config: GeneratorConfig, name_prefix: str = "mc"
+) -> EncounterSpec:
     """Draw one random encounter.
 
     Whether it collides is decided first and kept, so a suite has exactly the configured share
@@ -241,13 +290,21 @@ def draw_encounter(index: int, rng: np.random.Generator, config: GeneratorConfig
         checks = [0.0, 0.5 * t_cpa] + ([max(0.0, t_cpa - 3.0)] if colliding else [])
         if line_of_sight_in_view(spec, np.array(checks), config):
             return spec
-    raise EncounterError("no visible encounter could be drawn from this generator config; "
-                         "widen the field of view or the geometry ranges")
+    raise EncounterError(
+        "no visible encounter could be drawn from this generator config; "
+        "widen the field of view or the geometry ranges"
+    )
 
 
-def _draw_candidate(index: int, rng: np.random.Generator, config: GeneratorConfig,
-                    name_prefix: str, kind: IntruderKind, geometry: Geometry,
-                    colliding: bool) -> EncounterSpec | None:
+def _draw_candidate(
+    index: int,
+    rng: np.random.Generator,
+    config: GeneratorConfig,
+    name_prefix: str,
+    kind: IntruderKind,
+    geometry: Geometry,
+    colliding: bool,
+) -> EncounterSpec | None:
     """One draw of the continuous parameters; None when the draw is infeasible."""
     low, high = CATALOGUE[kind].speed_range
     if geometry is Geometry.OVERTAKING:
@@ -265,27 +322,44 @@ def _draw_candidate(index: int, rng: np.random.Generator, config: GeneratorConfi
         hmd = float(rng.uniform(*config.safe_horizontal_miss_m))
         vmd = float(rng.uniform(*config.colliding_vertical_miss_m))
     t_cpa = float(rng.uniform(*config.time_to_cpa_s))
-    cpa = CPA(time_s=t_cpa, horizontal_miss_m=hmd, vertical_miss_m=vmd,
-              relative_heading_deg=_relative_heading(geometry, rng),
-              side=int(rng.choice([-1, 1])), geometry=geometry)
-    ownship = OwnshipInit(altitude_m=float(rng.uniform(*config.ownship_altitude_m)),
-                          heading_deg=float(rng.uniform(-180.0, 180.0)),
-                          airspeed=config.ownship_airspeed)
+    cpa = CPA(
+        time_s=t_cpa,
+        horizontal_miss_m=hmd,
+        vertical_miss_m=vmd,
+        relative_heading_deg=_relative_heading(geometry, rng),
+        side=int(rng.choice([-1, 1])),
+        geometry=geometry,
+    )
+    ownship = OwnshipInit(
+        altitude_m=float(rng.uniform(*config.ownship_altitude_m)),
+        heading_deg=float(rng.uniform(-180.0, 180.0)),
+        airspeed=config.ownship_airspeed,
+    )
     extra: dict = {"flap_phase": float(rng.uniform(0, 2 * np.pi))}
     if CATALOGUE[kind].weave_amplitude > 0:
         amplitudes = rng.dirichlet([2.0, 2.0]) * CATALOGUE[kind].weave_amplitude
         extra["weave_amplitude_m"] = [float(a) for a in amplitudes]
         extra["weave_frequency_hz"] = [float(f) for f in rng.uniform(0.1, 0.5, size=2)]
     if rng.random() < config.manoeuvre_probability:
-        extra["manoeuvre"] = Manoeuvre(start_s=float(rng.uniform(0.3, 0.8) * t_cpa),
-                                       duration_s=float(rng.uniform(3.0, 10.0)),
-                                       turn_rate_deg_s=float(rng.uniform(-6.0, 6.0)),
-                                       climb_rate=float(rng.uniform(-2.0, 2.0)))
+        extra["manoeuvre"] = Manoeuvre(
+            start_s=float(rng.uniform(0.3, 0.8) * t_cpa),
+            duration_s=float(rng.uniform(3.0, 10.0)),
+            turn_rate_deg_s=float(rng.uniform(-6.0, 6.0)),
+            climb_rate=float(rng.uniform(-2.0, 2.0)),
+        )
     if ownship.altitude_m + vmd < 30.0:
         return None
     try:
-        return spec_from_cpa(f"{name_prefix}-{index:05d}", ownship, kind, speed, cpa,
-                             config.time_after_cpa_s, seed=int(rng.integers(2**31)), **extra)
+        return spec_from_cpa(
+            f"{name_prefix}-{index:05d}",
+            ownship,
+            kind,
+            speed,
+            cpa,
+            config.time_after_cpa_s,
+            seed=int(rng.integers(2**31)),
+            **extra,
+        )
     except (EncounterError, ValidationError):
         return None
 
@@ -303,13 +377,15 @@ class EncounterSuite(StrictModel):
 
     def __getitem__(self, index: int) -> EncounterSpec:
         if not -len(self) <= index < len(self):
-            raise EncounterError(f"suite {self.name!r} has {len(self)} encounters; "
-                                 f"index {index} is out of range")
+            raise EncounterError(
+                f"suite {self.name!r} has {len(self)} encounters; index {index} is out of range"
+            )
         return self.encounters[index]
 
 
-def generate_suite(name: str, count: int, seed: int,
-                   config: GeneratorConfig | None = None) -> EncounterSuite:
+def generate_suite(
+    name: str, count: int, seed: int, config: GeneratorConfig | None = None
+) -> EncounterSuite:
     """Monte Carlo suite: ``count`` encounters from one seeded Generator (same seed, same suite)."""
     if count < 1:
         raise EncounterError(f"count must be at least 1, got {count}")
@@ -352,7 +428,9 @@ def load_spec(path: str | os.PathLike) -> EncounterSpec:
 def named_suites() -> list[str]:
     """Names of the suites shipped with the package (``skydodge/data/suites/NAME.json``)."""
     folder = resources.files("skydodge.data") / "suites"
-    return sorted(p.name.removesuffix(".json") for p in folder.iterdir() if p.name.endswith(".json"))
+    return sorted(
+        p.name.removesuffix(".json") for p in folder.iterdir() if p.name.endswith(".json")
+    )
 
 
 def resolve_suite(name_or_path: str) -> EncounterSuite:
@@ -364,5 +442,7 @@ def resolve_suite(name_or_path: str) -> EncounterSuite:
     path = Path(name_or_path)
     if path.suffix == ".json" or path.exists():
         return load_suite(path)
-    raise EncounterError(f"unknown suite {name_or_path!r}: not a shipped suite "
-                         f"({', '.join(named_suites()) or 'none'}) nor a JSON file")
+    raise EncounterError(
+        f"unknown suite {name_or_path!r}: not a shipped suite "
+        f"({', '.join(named_suites()) or 'none'}) nor a JSON file"
+    )

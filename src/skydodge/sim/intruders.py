@@ -55,10 +55,16 @@ def multirotor_shape(flap_phase: float = 0.0) -> list[Primitive]:
     arm = 0.21
     parts = [
         Primitive("box", [0.0, 0.0, 0.0], [0.09, 0.07, 0.04], albedo=DARK),
-        Primitive("box", [0.0, 0.0, 0.0], [0.3, 0.015, 0.012], rotation_about("z", np.pi / 4),
-                  albedo=DARK),
-        Primitive("box", [0.0, 0.0, 0.0], [0.3, 0.015, 0.012], rotation_about("z", -np.pi / 4),
-                  albedo=DARK),
+        Primitive(
+            "box", [0.0, 0.0, 0.0], [0.3, 0.015, 0.012], rotation_about("z", np.pi / 4), albedo=DARK
+        ),
+        Primitive(
+            "box",
+            [0.0, 0.0, 0.0],
+            [0.3, 0.015, 0.012],
+            rotation_about("z", -np.pi / 4),
+            albedo=DARK,
+        ),
     ]
     for angle in np.pi / 4 + np.arange(4) * np.pi / 2:
         centre = [arm * np.cos(angle), arm * np.sin(angle), -0.03]
@@ -155,10 +161,16 @@ class IntruderTrack:
         turning = np.abs(omega) > 1e-9
         safe_omega = np.where(turning, omega, 1.0)
         psi1 = psi0 + omega * during
-        arc_n = np.where(turning, speed * (np.sin(psi1) - np.sin(psi0)) / safe_omega,
-                         speed * np.cos(psi0) * during)
-        arc_e = np.where(turning, -speed * (np.cos(psi1) - np.cos(psi0)) / safe_omega,
-                         speed * np.sin(psi0) * during)
+        arc_n = np.where(
+            turning,
+            speed * (np.sin(psi1) - np.sin(psi0)) / safe_omega,
+            speed * np.cos(psi0) * during,
+        )
+        arc_e = np.where(
+            turning,
+            -speed * (np.cos(psi1) - np.cos(psi0)) / safe_omega,
+            speed * np.sin(psi0) * during,
+        )
         north = north + arc_n + speed * np.cos(psi1) * after
         east = east + arc_e + speed * np.sin(psi1) * after
         down = -self.climb_rate * during
@@ -175,7 +187,9 @@ class IntruderTrack:
 
     def attitude(self, heading: np.ndarray, t: np.ndarray) -> np.ndarray:
         """Body-to-world rotations (N, 3, 3): level flight along the heading, banked in turns."""
-        in_turn = (t >= self.manoeuvre_start) & (t <= self.manoeuvre_start + self.manoeuvre_duration)
+        in_turn = (t >= self.manoeuvre_start) & (
+            t <= self.manoeuvre_start + self.manoeuvre_duration
+        )
         bank = np.where(in_turn, np.arctan(self.turn_rate * self.speed / 9.80665), 0.0)
         return body_to_world(bank, np.zeros_like(heading), heading)
 

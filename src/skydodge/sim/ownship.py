@@ -151,8 +151,9 @@ class KinematicOwnship(OwnshipModel):
             airspeed=airspeed,
         )
 
-    def reset_rows(self, rows: np.ndarray, position: np.ndarray, heading: np.ndarray,
-                   airspeed: np.ndarray) -> None:
+    def reset_rows(
+        self, rows: np.ndarray, position: np.ndarray, heading: np.ndarray, airspeed: np.ndarray
+    ) -> None:
         """Restart only the aircraft at ``rows`` (the vector env's autoreset), keeping the rest."""
         fresh = KinematicOwnship(self.config)
         fresh.reset(position, heading, airspeed)
@@ -174,17 +175,22 @@ class KinematicOwnship(OwnshipModel):
         bank_cmd = bank_command(s.yaw, heading_ref, bank_ref, cfg.heading_gain, cfg.max_bank)
         settle = 1.0 - np.exp(-dt / cfg.roll_time_constant)
         max_change = cfg.max_roll_rate * dt
-        s.roll = np.clip(s.roll + np.clip((bank_cmd - s.roll) * settle, -max_change, max_change),
-                         -cfg.max_bank, cfg.max_bank)
+        s.roll = np.clip(
+            s.roll + np.clip((bank_cmd - s.roll) * settle, -max_change, max_change),
+            -cfg.max_bank,
+            cfg.max_bank,
+        )
 
-        accel = np.clip((self._airspeed_ref - s.airspeed) / cfg.airspeed_time_constant,
-                        -cfg.max_acceleration, cfg.max_acceleration)
+        accel = np.clip(
+            (self._airspeed_ref - s.airspeed) / cfg.airspeed_time_constant,
+            -cfg.max_acceleration,
+            cfg.max_acceleration,
+        )
         s.airspeed = s.airspeed + accel * dt
         s.yaw = wrap_angle(s.yaw + GRAVITY * np.tan(s.roll) / s.airspeed * dt)
 
         altitude_error = self._altitude_ref + s.position[:, 2]  # h_ref − h, with h = −z
-        climb = np.clip(cfg.altitude_gain * altitude_error, -cfg.max_climb_rate,
-                        cfg.max_climb_rate)
+        climb = np.clip(cfg.altitude_gain * altitude_error, -cfg.max_climb_rate, cfg.max_climb_rate)
         gamma = np.arcsin(climb / s.airspeed)
         horizontal = s.airspeed * np.cos(gamma)
         s.velocity = np.stack([horizontal * np.cos(s.yaw), horizontal * np.sin(s.yaw), -climb], 1)

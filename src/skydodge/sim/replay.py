@@ -48,8 +48,13 @@ class Flight:
         }
 
 
-def fly(spec: EncounterSpec, config: EnvConfig | None = None, seed: int = 0,
-        action: tuple[float, float] = (0.0, 0.0), progress: bool = True) -> Flight:
+def fly(
+    spec: EncounterSpec,
+    config: EnvConfig | None = None,
+    seed: int = 0,
+    action: tuple[float, float] = (0.0, 0.0),
+    progress: bool = True,
+) -> Flight:
     """Fly ``spec`` to its end (or NMAC) holding ``action``; keep overlay frames and infos."""
     config = (config or EnvConfig()).model_copy(update={"terminate_on_nmac": False})
     env = AvoidVisionEnv(config, render_mode="rgb_array")

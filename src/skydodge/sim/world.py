@@ -60,12 +60,17 @@ def intruder_track(specs: list[EncounterSpec]) -> IntruderTrack:
             start[i] = np.inf
     return IntruderTrack(
         kind=np.array([KINDS.index(s.intruder.kind) for s in specs]),
-        start_position=np.array([[s.intruder.north_m, s.intruder.east_m, -s.intruder.altitude_m]
-                                 for s in specs]),
+        start_position=np.array(
+            [[s.intruder.north_m, s.intruder.east_m, -s.intruder.altitude_m] for s in specs]
+        ),
         heading=np.radians([s.intruder.heading_deg for s in specs]),
         speed=np.array([s.intruder.speed for s in specs]),
-        climb_rate=climb_rate, turn_rate=turn_rate, manoeuvre_start=start,
-        manoeuvre_duration=duration, weave_amplitude=amplitude, weave_frequency=frequency,
+        climb_rate=climb_rate,
+        turn_rate=turn_rate,
+        manoeuvre_start=start,
+        manoeuvre_duration=duration,
+        weave_amplitude=amplitude,
+        weave_frequency=frequency,
         time_to_cpa=np.array([s.cpa.time_s for s in specs]),
         flap_phase0=np.array([s.intruder.flap_phase for s in specs]),
     )
@@ -84,8 +89,9 @@ def segment_closest(start: np.ndarray, end: np.ndarray) -> np.ndarray:
 class EncounterWorld:
     """N encounters flown in lockstep at the camera's frame rate ``dt``."""
 
-    def __init__(self, camera: PinholeCamera, ownship: OwnshipModel | None = None,
-                 dt: float = 0.1) -> None:
+    def __init__(
+        self, camera: PinholeCamera, ownship: OwnshipModel | None = None, dt: float = 0.1
+    ) -> None:
         self.camera = camera
         self.ownship = ownship or KinematicOwnship()
         self.dt = dt
@@ -98,8 +104,9 @@ class EncounterWorld:
         n = len(specs)
         self.time = np.zeros(n)
         self.track = intruder_track(specs)
-        self.collision_radius = np.array([CATALOGUE[s.intruder.kind].collision_radius
-                                          for s in specs])
+        self.collision_radius = np.array(
+            [CATALOGUE[s.intruder.kind].collision_radius for s in specs]
+        )
         self.ownship.reset(*self._ownship_initial(specs))
         self.mission_heading = self.ownship.state.yaw.copy()
         self._start_measurements(np.arange(n))
@@ -129,8 +136,9 @@ class EncounterWorld:
 
     @staticmethod
     def _ownship_initial(specs: list[EncounterSpec]):
-        position = np.array([[s.ownship.north_m, s.ownship.east_m, -s.ownship.altitude_m]
-                             for s in specs])
+        position = np.array(
+            [[s.ownship.north_m, s.ownship.east_m, -s.ownship.altitude_m] for s in specs]
+        )
         heading = np.radians([s.ownship.heading_deg for s in specs])
         airspeed = np.array([s.ownship.airspeed for s in specs])
         return position, heading, airspeed
@@ -143,10 +151,15 @@ class EncounterWorld:
             self.nmac, self.collision, self.seen = np.zeros((3, n), bool)
             self.range_rate = np.zeros(n)
         self.duration = np.array([spec.duration_s for spec in self.specs])
-        for record, value in ((self.min_horizontal, np.inf), (self.min_vertical, np.inf),
-                              (self.min_separation, np.inf), (self.nmac, False),
-                              (self.collision, False), (self.seen, False),
-                              (self.range_rate, 0.0)):
+        for record, value in (
+            (self.min_horizontal, np.inf),
+            (self.min_vertical, np.inf),
+            (self.min_separation, np.inf),
+            (self.nmac, False),
+            (self.collision, False),
+            (self.seen, False),
+            (self.range_rate, 0.0),
+        ):
             record[rows] = value
         self.intruder_position, self.intruder_heading = self.track.position_and_heading(self.time)
         self.relative = self.intruder_position - self.ownship.state.position
@@ -163,8 +176,9 @@ class EncounterWorld:
         previous = self.relative
         self.relative = self.intruder_position - self.ownship.state.position
         self._update_separations(previous, self.relative, slice(None))
-        self.range_rate = (np.linalg.norm(self.relative, axis=1)
-                           - np.linalg.norm(previous, axis=1)) / self.dt
+        self.range_rate = (
+            np.linalg.norm(self.relative, axis=1) - np.linalg.norm(previous, axis=1)
+        ) / self.dt
         self.obstacle = self.observe()
         self.seen |= self.obstacle.visible
 
@@ -175,16 +189,25 @@ class EncounterWorld:
         closest_h = segment_closest(previous[:, :2], current[:, :2])
         min_h = np.linalg.norm(closest_h, axis=1)
         vertical_at = np.abs(np.stack([previous[:, 2], current[:, 2], closest_3d[:, 2]], 1))
-        horizontal_at = np.stack([np.linalg.norm(previous[:, :2], axis=1),
-                                  np.linalg.norm(current[:, :2], axis=1),
-                                  np.linalg.norm(closest_3d[:, :2], axis=1)], 1)
+        horizontal_at = np.stack(
+            [
+                np.linalg.norm(previous[:, :2], axis=1),
+                np.linalg.norm(current[:, :2], axis=1),
+                np.linalg.norm(closest_3d[:, :2], axis=1),
+            ],
+            1,
+        )
         # Vertical separation where the horizontal one is smallest decides a tangent pass.
-        s = np.clip(np.linalg.norm(closest_h - previous[:, :2], axis=1)
-                    / np.maximum(np.linalg.norm(current[:, :2] - previous[:, :2], axis=1), 1e-12),
-                    0.0, 1.0)
+        s = np.clip(
+            np.linalg.norm(closest_h - previous[:, :2], axis=1)
+            / np.maximum(np.linalg.norm(current[:, :2] - previous[:, :2], axis=1), 1e-12),
+            0.0,
+            1.0,
+        )
         vertical_at_h = np.abs(previous[:, 2] + s * (current[:, 2] - previous[:, 2]))
-        nmac = (np.any((horizontal_at < NMAC_HORIZONTAL_M) & (vertical_at < NMAC_VERTICAL_M), 1)
-                | ((min_h < NMAC_HORIZONTAL_M) & (vertical_at_h < NMAC_VERTICAL_M)))
+        nmac = np.any((horizontal_at < NMAC_HORIZONTAL_M) & (vertical_at < NMAC_VERTICAL_M), 1) | (
+            (min_h < NMAC_HORIZONTAL_M) & (vertical_at_h < NMAC_VERTICAL_M)
+        )
         separation = np.linalg.norm(closest_3d, axis=1)
         self.min_horizontal[rows] = np.minimum(self.min_horizontal[rows], min_h)
         self.min_vertical[rows] = np.minimum(self.min_vertical[rows], vertical_at.min(axis=1))
@@ -207,14 +230,17 @@ class EncounterWorld:
         uv, depth = project(in_camera, self.camera.focal_px)
         line_of_sight = self.intruder_position - camera_position
         range_m = np.linalg.norm(line_of_sight, axis=1)
-        direction_body = np.einsum("nji,nj->ni", self.intruder_attitude(),
-                                   -line_of_sight / range_m[:, None])
+        direction_body = np.einsum(
+            "nji,nj->ni", self.intruder_attitude(), -line_of_sight / range_m[:, None]
+        )
         area_m2 = np.zeros(len(range_m))
         for code, kind in enumerate(KINDS):
             rows = self.track.kind == code
             if rows.any():
-                area_m2[rows] = sum(projected_area(primitive, direction_body[rows])
-                                    for primitive in CATALOGUE[kind].shape())
+                area_m2[rows] = sum(
+                    projected_area(primitive, direction_body[rows])
+                    for primitive in CATALOGUE[kind].shape()
+                )
         in_front = depth > 0
         safe_depth = np.where(in_front, depth, 1.0)
         area_px = np.where(in_front, area_m2 * (self.camera.focal_px / safe_depth) ** 2, 0.0)
@@ -229,8 +255,9 @@ class EncounterWorld:
         visible = in_front & (pixels > 0)
         u = np.where(visible, 0.5 * (u0 + u1), 0.0)
         v = np.where(visible, 0.5 * (v0 + v1), 0.0)
-        return ObstacleState(u=u, v=v, pixels=np.where(visible, pixels, 0.0), visible=visible,
-                             range_m=range_m)
+        return ObstacleState(
+            u=u, v=v, pixels=np.where(visible, pixels, 0.0), visible=visible, range_m=range_m
+        )
 
     # --------------------------------------------------------------- render
     def scenes(self) -> list:
@@ -240,10 +267,15 @@ class EncounterWorld:
         camera_position, camera_to_world = self.camera_pose()
         attitude = self.intruder_attitude()
         shapes = self.track.shapes(self.time)
-        return [Scene(camera_position=camera_position[i], camera_to_world=camera_to_world[i],
-                      intruders=[IntruderPose(self.intruder_position[i], attitude[i], shapes[i])],
-                      time=float(self.time[i]))
-                for i in range(len(self.specs))]
+        return [
+            Scene(
+                camera_position=camera_position[i],
+                camera_to_world=camera_to_world[i],
+                intruders=[IntruderPose(self.intruder_position[i], attitude[i], shapes[i])],
+                time=float(self.time[i]),
+            )
+            for i in range(len(self.specs))
+        ]
 
     @property
     def finished(self) -> np.ndarray:
