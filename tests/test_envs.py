@@ -142,3 +142,17 @@ def test_jsbsim_backend_flies_an_episode_that_turns_away():
         if terminated or truncated:
             break
     assert observation[7] > 0.5  # banked hard right, as commanded
+
+
+def test_threaded_shards_give_the_same_episodes_as_one():
+    def run(threads):
+        env = AvoidVectorEnv(24, pool_size=8, threads=threads)
+        env.reset(seed=9)
+        rng = np.random.default_rng(0)
+        steps = [env.step(rng.uniform(-1, 1, (24, 2)).astype(np.float32)) for _ in range(300)]
+        env.close()
+        return np.stack([s[0] for s in steps]), np.stack([s[1] for s in steps])
+
+    one, three = run(1), run(3)
+    np.testing.assert_array_equal(one[0], three[0])
+    np.testing.assert_array_equal(one[1], three[1])

@@ -86,3 +86,47 @@ def test_receding_intruder_leaves_the_image_and_nmac_needs_both_separations():
     world = fly_unequipped([spec])
     assert not world.nmac[0]  # inside 500 ft horizontally but 40 m above
     assert world.seen[0] and not world.obstacle.visible[0] and world.range_rate[0] > 0
+
+
+def test_segment_enters_cylinder_exactly():
+    from skydodge.sim.world import segment_enters_cylinder
+
+    start = np.array(
+        [
+            [-200.0, 100.0, 0.0],  # passes 100 m abeam, level: inside
+            [-200.0, 160.0, 0.0],  # passes 160 m abeam: outside
+            [-200.0, 0.0, 40.0],  # overhead pass 40 m below: outside
+            [-200.0, 0.0, -60.0],  # climbs through the disc while crossing it: inside
+            [-400.0, 0.0, 0.0],  # stops 248 m short: outside
+            [10.0, 10.0, 10.0],  # starts inside, does not move: inside
+            [-200.0, 0.0, 29.0],  # 29 m below, sinking away: too low once within 500 ft
+        ]
+    )
+    end = np.array(
+        [
+            [200.0, 100.0, 0.0],
+            [200.0, 160.0, 0.0],
+            [200.0, 0.0, 40.0],
+            [200.0, 0.0, 60.0],
+            [-300.0, 0.0, 0.0],
+            [10.0, 10.0, 10.0],
+            [200.0, 0.0, 60.0],
+        ]
+    )
+    expected = [True, False, False, True, False, True, False]
+    np.testing.assert_array_equal(segment_enters_cylinder(start, end, 152.4, 30.48), expected)
+
+
+def test_intruder_body_vectors_match_the_attitude_matrices():
+    config = GeneratorConfig(manoeuvre_probability=1.0)
+    specs = generate_suite("turns", 20, seed=4, config=config).encounters
+    world = EncounterWorld(PinholeCamera())
+    world.reset(specs)
+    for _ in range(200):
+        world.step(world.mission_heading, np.zeros(len(specs)))
+    vectors = np.random.default_rng(0).normal(size=(len(specs), 3))
+    attitude = world.intruder_attitude()
+    assert np.any(world.track.bank(world.time) != 0)  # some are turning now
+    expected = np.einsum("nji,nj->ni", attitude, vectors)
+    got = world.track.to_body(vectors, world.intruder_heading, world.time)
+    np.testing.assert_allclose(got, expected, atol=1e-12)

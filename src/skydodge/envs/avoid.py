@@ -127,8 +127,8 @@ class AvoidTask:
         self.camera = PinholeCamera(config.camera)
         self.world = EncounterWorld(self.camera, make_ownship(config), config.dt)
         self.suite: EncounterSuite | None = resolve_suite(config.suite) if config.suite else None
-        size = config.camera.width * config.camera.height
-        self._log_image_size = np.log1p(size)
+        self._log_image_size = np.log1p(config.camera.width * config.camera.height)
+        self._inverse_half_size = 2.0 / np.array([config.camera.width, config.camera.height])
         self.observation_space = spaces.Box(
             low=np.array([-1, -1, 0, -RATE_LIMIT, -RATE_LIMIT, -RATE_LIMIT, 0, -1, -1], np.float32),
             high=np.array([1, 1, 1, RATE_LIMIT, RATE_LIMIT, RATE_LIMIT, 1, 1, 1], np.float32),
@@ -166,9 +166,9 @@ class AvoidTask:
         if not np.all(np.isfinite(action)):
             raise EnvError(f"actions must be finite, got {action.tolist()}")
         action = np.clip(action, -1.0, 1.0)
-        heading_ref = wrap_angle(
-            self.world.mission_heading
-            + action[:, 0] * np.radians(self.config.max_heading_change_deg)
+        # Not wrapped: the autopilot takes the heading error the short way round.
+        heading_ref = self.world.mission_heading + action[:, 0] * np.radians(
+            self.config.max_heading_change_deg
         )
         bank_ref = 0.5 * (action[:, 1] + 1.0) * self.config.airframe.max_bank
         return heading_ref, bank_ref
@@ -200,20 +200,18 @@ class AvoidTask:
     def _image_state(self) -> dict[str, np.ndarray]:
         """Normalised image state; out of view, the obstacle sits where it left the margin."""
         obstacle = self.world.obstacle
-        half = np.array([0.5 * self.camera.width, 0.5 * self.camera.height])
-        uv = np.stack([obstacle.u, obstacle.v], axis=1) / half
-        seen_now = obstacle.visible
-        reach = np.max(np.abs(uv), axis=1)
-        exit_uv = np.where((reach > 0)[:, None], uv / np.maximum(reach, 1e-12)[:, None], 0.0)
-        self._exit_uv[seen_now] = exit_uv[seen_now]
-        uv = np.where(seen_now[:, None], uv, self._exit_uv)
-        size = np.log1p(obstacle.pixels) / self._log_image_size
+        uv = np.column_stack([obstacle.u, obstacle.v]) * self._inverse_half_size
+        seen = obstacle.visible
+        reach = np.abs(uv).max(axis=1)
+        np.copyto(self._exit_uv, uv / np.maximum(reach, 1e-12)[:, None], where=seen[:, None])
+        uv = np.where(seen[:, None], uv, self._exit_uv)
+        log_pixels = np.log1p(obstacle.pixels)
         return {
             "uv": uv,
-            "size": size,
-            "margin": np.max(np.abs(uv), axis=1),
-            "log_pixels": np.log1p(obstacle.pixels),
-            "visible": seen_now,
+            "size": log_pixels / self._log_image_size,
+            "margin": np.where(seen, reach, np.abs(uv).max(axis=1)),
+            "log_pixels": log_pixels,
+            "visible": seen,
         }
 
     def _observation(self, current: dict, previous: dict) -> np.ndarray:

@@ -1,17 +1,25 @@
 """``AvoidVectorEnv``: many ``Avoid-v0`` encounters stepped together in NumPy.
 
-The whole batch is one :class:`~skydodge.envs.avoid.AvoidTask`, so a step costs a few dozen
-array operations however many encounters there are. Episodes that end are reset in the same
-step (Gymnasium's ``SAME_STEP`` autoreset): the returned observation is the new episode's first,
-and the final observation and info of the old one are in ``infos["final_obs"]`` and
-``infos["final_info"]``.
+The batch is split into a few *shards*, each one :class:`~skydodge.envs.avoid.AvoidTask`, so a
+step costs a few dozen array operations per shard however many encounters there are; the shards
+step in parallel threads (NumPy releases the GIL inside its array loops), which is how a 2-core
+machine reaches its second core. Everything random happens in the calling thread, in shard
+order, so a seed fixes every episode whatever the thread timing.
 
-Random encounters are drawn from a pool made at reset (``pool_size`` draws from the seed), since
-drawing a visible encounter takes a fraction of a millisecond, far more than a step: the pool
-keeps autoresets cheap while the seed still fixes every episode.
+Episodes that end are reset in the same step (Gymnasium's ``SAME_STEP`` autoreset): the returned
+observation is the new episode's first, and the final observation and info of the old one are in
+``infos["final_obs"]`` and ``infos["final_info"]`` (with the usual ``_key`` masks).
+
+Random encounters come from a pool drawn at reset (``pool_size`` draws from the seed): drawing a
+visible encounter takes a fraction of a millisecond, far more than a step, so the pool keeps
+autoresets cheap while the seed still fixes every episode.
 """
 
 from __future__ import annotations
+
+import itertools
+import os
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
@@ -19,6 +27,9 @@ from gymnasium.vector.utils import batch_space
 
 from skydodge.envs.avoid import AvoidTask, EnvConfig
 from skydodge.errors import EnvError
+from skydodge.sim.encounters import EncounterSpec
+
+MIN_SHARD = 1024  # below this a thread costs more than it saves
 
 
 class AvoidVectorEnv(VectorEnv):
@@ -27,66 +38,102 @@ class AvoidVectorEnv(VectorEnv):
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP}
 
     def __init__(
-        self, num_envs: int, config: EnvConfig | None = None, pool_size: int = 512
+        self,
+        num_envs: int,
+        config: EnvConfig | None = None,
+        pool_size: int = 512,
+        threads: int | None = None,
     ) -> None:
         if num_envs < 1:
             raise EnvError(f"num_envs must be at least 1, got {num_envs}")
         self.config = config or EnvConfig()
         if self.config.backend != "kinematic":
             raise EnvError("the vector env runs the kinematic backend only")
+        if threads is None:
+            threads = max(1, min(os.cpu_count() or 1, num_envs // MIN_SHARD))
         self.num_envs = num_envs
         self.pool_size = pool_size
-        self.task = AvoidTask(self.config, num=num_envs)
-        self.single_observation_space = self.task.observation_space
-        self.single_action_space = self.task.action_space
+        bounds = np.linspace(0, num_envs, threads + 1).round().astype(int)
+        self._slices = [slice(a, b) for a, b in itertools.pairwise(bounds)]
+        self.tasks = [AvoidTask(self.config, num=s.stop - s.start) for s in self._slices]
+        self._executor = ThreadPoolExecutor(threads) if threads > 1 else None
+        self.single_observation_space = self.tasks[0].observation_space
+        self.single_action_space = self.tasks[0].action_space
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
-        self._pool = []
+        self._pool: list[EncounterSpec] = []
+
+    def _map(self, function, *per_shard):
+        """Run ``function(task, *args)`` on every shard, in threads when there are several."""
+        jobs = list(zip(self.tasks, *per_shard, strict=True))
+        if self._executor is None:
+            return [function(*job) for job in jobs]
+        return list(self._executor.map(lambda job: function(*job), jobs))
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        if seed is not None or not self._pool:
-            draws = self.pool_size if self.task.suite is None else 0
-            self._pool = [self.task.draw(self.np_random) for _ in range(draws)]
-        observation = self.task.reset(self._draw(self.num_envs))
+        suite = self.tasks[0].suite
+        if seed is not None or (not self._pool and suite is None):
+            draws = self.pool_size if suite is None else 0
+            self._pool = [self.tasks[0].draw(self.np_random) for _ in range(draws)]
+        specs = [self._draw(s.stop - s.start) for s in self._slices]
+        observation = np.concatenate(self._map(AvoidTask.reset, specs))
         self.episode_return = np.zeros(self.num_envs)
         self.episode_length = np.zeros(self.num_envs, dtype=np.int64)
         return observation, {}
 
-    def _draw(self, count: int):
-        if self.task.suite is not None:
-            return [self.task.draw(self.np_random) for _ in range(count)]
-        picks = self.np_random.integers(len(self._pool), size=count)
-        return [self._pool[i] for i in picks]
+    def _draw(self, count: int) -> list[EncounterSpec]:
+        if self.tasks[0].suite is not None:
+            return [self.tasks[0].draw(self.np_random) for _ in range(count)]
+        return [self._pool[i] for i in self.np_random.integers(len(self._pool), size=count)]
 
     def step(self, actions):
-        observation, reward, terminated, truncated, goal = self.task.step(actions)
+        actions = np.asarray(actions).reshape(self.num_envs, 2)
+        results = self._map(AvoidTask.step, [actions[s] for s in self._slices])
+        observation, reward, terminated, truncated, goal = (
+            np.concatenate(r) for r in zip(*results, strict=True)
+        )
         self.episode_return += reward
         self.episode_length += 1
+        ended = terminated | truncated
         infos: dict = {}
-        done = np.flatnonzero(terminated | truncated)
-        if done.size:
-            world = self.task.world
-            final_obs = np.full(self.num_envs, None, dtype=object)
-            final_obs[done] = list(observation[done])
-            ended = terminated | truncated
-            final_info = {
-                "goal": goal,
-                "nmac": world.nmac.copy(),
-                "collision": world.collision.copy(),
-                "min_separation_m": world.min_separation.copy(),
-                "episode_return": self.episode_return.copy(),
-                "episode_length": self.episode_length.copy(),
-            }
-            final_info |= {f"_{key}": ended for key in list(final_info)}
-            infos = {
-                "final_obs": final_obs,
-                "_final_obs": ended,
-                "final_info": final_info,
-                "_final_info": ended,
-            }
+        if ended.any():
+            infos = self._final_infos(observation, goal, ended)
             observation = observation.copy()
-            observation[done] = self.task.reset(self._draw(done.size), rows=done)[done]
-            self.episode_return[done] = 0.0
-            self.episode_length[done] = 0
+            for task, rows in zip(self.tasks, self._slices, strict=True):
+                local = np.flatnonzero(ended[rows])
+                if local.size:
+                    fresh = task.reset(self._draw(local.size), rows=local)
+                    observation[rows][local] = fresh[local]
+            self.episode_return[ended] = 0.0
+            self.episode_length[ended] = 0
         return observation, reward, terminated, truncated, infos
+
+    def _final_infos(self, observation: np.ndarray, goal: np.ndarray, ended: np.ndarray) -> dict:
+        """What Gymnasium's vector API expects of episodes that just ended."""
+
+        def gather(name: str) -> np.ndarray:
+            return np.concatenate([getattr(task.world, name) for task in self.tasks])
+
+        final_obs = np.full(self.num_envs, None, dtype=object)
+        for row in np.flatnonzero(ended):
+            final_obs[row] = observation[row]
+        final_info = {
+            "goal": goal,
+            "nmac": gather("nmac"),
+            "collision": gather("collision"),
+            "min_separation_m": gather("min_separation"),
+            "episode_return": self.episode_return.copy(),
+            "episode_length": self.episode_length.copy(),
+        }
+        final_info |= {f"_{key}": ended for key in list(final_info)}
+        return {
+            "final_obs": final_obs,
+            "_final_obs": ended,
+            "final_info": final_info,
+            "_final_info": ended,
+        }
+
+    def close_extras(self, **kwargs) -> None:
+        if self._executor is not None:
+            self._executor.shutdown(wait=True)

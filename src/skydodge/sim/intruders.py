@@ -17,13 +17,14 @@ Flight is straight and level at constant speed, plus two optional perturbations:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from enum import StrEnum
+from functools import cached_property
 
 import numpy as np
 
-from skydodge.geometry import body_to_world, wrap_angle
-from skydodge.sim.shapes import Primitive, bounding_radius, rotation_about
+from skydodge.geometry import GRAVITY, body_to_world, wrap_angle
+from skydodge.sim.shapes import Primitive, ShapeArea, bounding_radius, rotation_about
 
 
 class IntruderKind(StrEnum):
@@ -100,6 +101,11 @@ class IntruderType:
     def shape(self, flap_phase: float = 0.0) -> list[Primitive]:
         return SHAPES[self.kind](flap_phase)
 
+    @cached_property
+    def area(self) -> ShapeArea:
+        """Projected area of the (unflapped) shape along any direction."""
+        return ShapeArea(self.shape())
+
     @property
     def size(self) -> float:
         """Largest dimension (m), the bounding sphere's diameter."""
@@ -143,55 +149,80 @@ class IntruderTrack:
     time_to_cpa: np.ndarray  # (N,) s: the weave is zero here
     flap_phase0: np.ndarray  # (N,) rad
 
+    def subset(self, rows: np.ndarray) -> IntruderTrack:
+        """The tracks of the encounters at ``rows`` only."""
+        return IntruderTrack(**{f.name: getattr(self, f.name)[rows] for f in fields(self)})
+
     def position_and_heading(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Closed-form position (N, 3) and track heading (N,) at times t (N,).
 
         Closed form (not integration) keeps the intruder exact whatever the env's time step.
+        Manoeuvres and weaves are evaluated only for the intruders that have them, since most
+        fly straight and this runs on every step of the vector env.
         """
         t = np.broadcast_to(np.asarray(t, dtype=float), self.heading.shape)
-        before = np.minimum(t, self.manoeuvre_start)
-        during = np.clip(t - self.manoeuvre_start, 0.0, self.manoeuvre_duration)
-        after = np.maximum(t - self.manoeuvre_start - self.manoeuvre_duration, 0.0)
+        heading, speed = self.heading.copy(), self.speed
+        straight_time = np.minimum(t, self.manoeuvre_start)
+        north = speed * np.cos(heading) * straight_time
+        east = speed * np.sin(heading) * straight_time
+        down = np.zeros_like(north)
 
-        psi0, speed = self.heading, self.speed
-        north = speed * np.cos(psi0) * before
-        east = speed * np.sin(psi0) * before
-        # A turn at rate ω for time τ moves the aircraft along a circular arc.
-        omega = self.turn_rate
-        turning = np.abs(omega) > 1e-9
-        safe_omega = np.where(turning, omega, 1.0)
-        psi1 = psi0 + omega * during
-        arc_n = np.where(
-            turning,
-            speed * (np.sin(psi1) - np.sin(psi0)) / safe_omega,
-            speed * np.cos(psi0) * during,
-        )
-        arc_e = np.where(
-            turning,
-            -speed * (np.cos(psi1) - np.cos(psi0)) / safe_omega,
-            speed * np.sin(psi0) * during,
-        )
-        north = north + arc_n + speed * np.cos(psi1) * after
-        east = east + arc_e + speed * np.sin(psi1) * after
-        down = -self.climb_rate * during
+        m = np.flatnonzero(t > self.manoeuvre_start)
+        if m.size:
+            during = np.minimum(t[m] - self.manoeuvre_start[m], self.manoeuvre_duration[m])
+            after = t[m] - self.manoeuvre_start[m] - during
+            psi0, v, omega = heading[m], speed[m], self.turn_rate[m]
+            psi1 = psi0 + omega * during
+            # A turn at rate ω for time τ moves the aircraft along a circular arc.
+            turning = np.abs(omega) > 1e-9
+            safe_omega = np.where(turning, omega, 1.0)
+            arc_n = np.where(
+                turning, v * (np.sin(psi1) - np.sin(psi0)) / safe_omega, v * np.cos(psi0) * during
+            )
+            arc_e = np.where(
+                turning, -v * (np.cos(psi1) - np.cos(psi0)) / safe_omega, v * np.sin(psi0) * during
+            )
+            north[m] += arc_n + v * np.cos(psi1) * after
+            east[m] += arc_e + v * np.sin(psi1) * after
+            down[m] = -self.climb_rate[m] * during
+            heading[m] = psi1
 
-        phase = self.weave_frequency * (t - self.time_to_cpa)[:, None]
-        lateral = np.sum(self.weave_amplitude * np.sin(phase), axis=1)
-        lateral_rate = np.sum(self.weave_amplitude * self.weave_frequency * np.cos(phase), axis=1)
-        north = north - lateral * np.sin(psi1)
-        east = east + lateral * np.cos(psi1)
-        heading = wrap_angle(psi1 + np.arctan2(lateral_rate, speed))
+        w = np.flatnonzero(np.any(self.weave_amplitude != 0, axis=1))
+        if w.size:
+            amplitude, frequency = self.weave_amplitude[w], self.weave_frequency[w]
+            phase = frequency * (t[w] - self.time_to_cpa[w])[:, None]
+            lateral = np.sum(amplitude * np.sin(phase), axis=1)
+            lateral_rate = np.sum(amplitude * frequency * np.cos(phase), axis=1)
+            north[w] -= lateral * np.sin(heading[w])
+            east[w] += lateral * np.cos(heading[w])
+            heading[w] += np.arctan2(lateral_rate, speed[w])
 
         position = self.start_position + np.stack([north, east, down], axis=1)
-        return position, heading
+        return position, wrap_angle(heading)
 
-    def attitude(self, heading: np.ndarray, t: np.ndarray) -> np.ndarray:
-        """Body-to-world rotations (N, 3, 3): level flight along the heading, banked in turns."""
+    def bank(self, t: np.ndarray) -> np.ndarray:
+        """Bank angle (N,): level flight, banked for a coordinated turn during a manoeuvre."""
         in_turn = (t >= self.manoeuvre_start) & (
             t <= self.manoeuvre_start + self.manoeuvre_duration
         )
-        bank = np.where(in_turn, np.arctan(self.turn_rate * self.speed / 9.80665), 0.0)
-        return body_to_world(bank, np.zeros_like(heading), heading)
+        return np.where(in_turn, np.arctan(self.turn_rate * self.speed / GRAVITY), 0.0)
+
+    def attitude(self, heading: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """Body-to-world rotations (N, 3, 3) along the track heading."""
+        return body_to_world(self.bank(t), np.zeros_like(heading), heading)
+
+    def to_body(self, vectors: np.ndarray, heading: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """World vectors (N, 3) in the intruders' body frames: ``attitude()ᵀ v`` written out for
+        the level-or-banked attitude, which is several times cheaper on the hot path."""
+        cos_h, sin_h = np.cos(heading), np.sin(heading)
+        x = cos_h * vectors[:, 0] + sin_h * vectors[:, 1]
+        y = cos_h * vectors[:, 1] - sin_h * vectors[:, 0]
+        z = vectors[:, 2]
+        bank = self.bank(t)
+        if np.any(bank):
+            cos_b, sin_b = np.cos(bank), np.sin(bank)
+            y, z = cos_b * y + sin_b * z, cos_b * z - sin_b * y
+        return np.stack([x, y, z], axis=1)
 
     def shapes(self, t: np.ndarray) -> list[list[Primitive]]:
         """Each intruder's shape at time t (birds flap)."""

@@ -167,6 +167,7 @@ class KinematicOwnship(OwnshipModel):
         dt = duration / substeps
         for _ in range(substeps):
             self._integrate(heading_ref, bank_ref, dt)
+        self.state.yaw = wrap_angle(self.state.yaw)
 
     def _integrate(self, heading_ref: np.ndarray, bank_ref: np.ndarray, dt: float) -> None:
         """One step. The roll's first-order response is integrated exactly (the step response is
@@ -187,7 +188,7 @@ class KinematicOwnship(OwnshipModel):
             cfg.max_acceleration,
         )
         s.airspeed = s.airspeed + accel * dt
-        s.yaw = wrap_angle(s.yaw + GRAVITY * np.tan(s.roll) / s.airspeed * dt)
+        s.yaw = s.yaw + GRAVITY * np.tan(s.roll) / s.airspeed * dt  # wrapped once per step()
 
         altitude_error = self._altitude_ref + s.position[:, 2]  # h_ref − h, with h = −z
         climb = np.clip(cfg.altitude_gain * altitude_error, -cfg.max_climb_rate, cfg.max_climb_rate)

@@ -58,6 +58,40 @@ def projected_area(primitive: Primitive, direction_body: np.ndarray) -> np.ndarr
     return 4.0 * (b * c * np.abs(d[..., 0]) + a * c * np.abs(d[..., 1]) + a * b * np.abs(d[..., 2]))
 
 
+class ShapeArea:
+    """The projected area of a whole shape, vectorised: ``area(d)`` for directions (N, 3).
+
+    It sums :func:`projected_area` over the primitives (overlaps between them are counted
+    twice, which the docstring of ``world.py`` accounts for), with every primitive's rotation
+    and scaling folded into one stacked matrix so a batch costs a few array operations.
+    """
+
+    def __init__(self, shape: list[Primitive]) -> None:
+        ellipsoids = [p for p in shape if p.kind == "ellipsoid"]
+        boxes = [p for p in shape if p.kind == "box"]
+        # Ellipsoid: π a b c ‖diag(1/a, 1/b, 1/c) Rᵀ d‖.
+        self._ellipsoid = np.array([(p.rotation / p.half_extents).T for p in ellipsoids]).reshape(
+            -1, 3, 3
+        )
+        self._ellipsoid_scale = np.array([np.pi * np.prod(p.half_extents) for p in ellipsoids])
+        # Box: 4 (bc, ac, ab) · |Rᵀ d|.
+        self._box = np.array([p.rotation.T for p in boxes]).reshape(-1, 3, 3)
+        self._box_faces = np.array(
+            [4.0 * np.prod(p.half_extents) / p.half_extents for p in boxes]
+        ).reshape(-1, 3)
+
+    def area(self, direction_body: np.ndarray) -> np.ndarray:
+        """Orthographic projected area (m²) along unit directions (N, 3) in the body frame."""
+        area = np.zeros(len(direction_body))
+        if len(self._ellipsoid):
+            scaled = np.einsum("kij,nj->nki", self._ellipsoid, direction_body)
+            area += np.sqrt(np.einsum("nki,nki->nk", scaled, scaled)) @ self._ellipsoid_scale
+        if len(self._box):
+            local = np.abs(np.einsum("kij,nj->nki", self._box, direction_body))
+            area += np.einsum("nki,ki->n", local, self._box_faces)
+        return area
+
+
 def bounding_radius(shape: list[Primitive]) -> float:
     """Radius of a sphere about the body origin that contains the whole shape."""
     return max(primitive.bounding_radius for primitive in shape)

@@ -13,8 +13,8 @@ measures, from the truth:
 * the **separations** between ownship and intruder (horizontal, vertical, 3-D) with their minima
   over continuous time: between two frames the relative motion is taken as linear and the
   closest point on that segment is used, so a fast pass between frames is not missed;
-* **NMAC** (horizontal < 152.4 m and vertical < 30.48 m at the same time) and **collision**
-  (3-D separation under the intruder type's collision radius).
+* **NMAC** (horizontal < 152.4 m and vertical < 30.48 m at the same time: the segment enters
+  that cylinder) and **collision** (3-D separation under the intruder type's collision radius).
 """
 
 from __future__ import annotations
@@ -28,7 +28,6 @@ from skydodge.sim.camera import PinholeCamera
 from skydodge.sim.encounters import NMAC_HORIZONTAL_M, NMAC_VERTICAL_M, EncounterSpec
 from skydodge.sim.intruders import CATALOGUE, KINDS, IntruderTrack
 from skydodge.sim.ownship import KinematicOwnship, OwnshipModel
-from skydodge.sim.shapes import projected_area
 
 
 @dataclass
@@ -76,6 +75,11 @@ def intruder_track(specs: list[EncounterSpec]) -> IntruderTrack:
     )
 
 
+def norm(vectors: np.ndarray) -> np.ndarray:
+    """Euclidean norms of the rows of (N, D) vectors (``np.linalg.norm`` is slower here)."""
+    return np.sqrt(np.einsum("nd,nd->n", vectors, vectors))
+
+
 def segment_closest(start: np.ndarray, end: np.ndarray) -> np.ndarray:
     """Point of each segment start→end (N, D) closest to the origin: the relative position at
     the continuous-time closest approach between two frames."""
@@ -84,6 +88,37 @@ def segment_closest(start: np.ndarray, end: np.ndarray) -> np.ndarray:
     safe = np.where(length2 > 0, length2, 1.0)
     s = np.clip(-np.einsum("nd,nd->n", start, delta) / safe, 0.0, 1.0)
     return start + s[:, None] * delta
+
+
+def segment_enters_cylinder(
+    start: np.ndarray, end: np.ndarray, radius: float, half_height: float
+) -> np.ndarray:
+    """Does each segment start→end (N, 3) pass through the vertical cylinder of ``radius`` and
+    ``half_height`` about the origin? Exactly: the parameters ``s ∈ [0, 1]`` inside the radius
+    form an interval (a quadratic inequality), those inside the height another (a linear one),
+    and the segment enters the cylinder where the two overlap. This is the NMAC test."""
+    delta = end - start
+    # Horizontal: |p + s d|² < r²  ⇔  a s² + b s + c < 0.
+    a = np.einsum("ni,ni->n", delta[:, :2], delta[:, :2])
+    b = 2.0 * np.einsum("ni,ni->n", start[:, :2], delta[:, :2])
+    c = np.einsum("ni,ni->n", start[:, :2], start[:, :2]) - radius**2
+    moving = a > 1e-12
+    root = np.sqrt(np.maximum(b**2 - 4 * a * c, 0.0))
+    safe_a = np.where(moving, a, 1.0)
+    h_low = np.where(moving, (-b - root) / (2 * safe_a), np.where(c < 0, -np.inf, np.inf))
+    h_high = np.where(moving, (-b + root) / (2 * safe_a), np.where(c < 0, np.inf, -np.inf))
+    h_high = np.where(moving & (b**2 - 4 * a * c <= 0), -np.inf, h_high)
+    # Vertical: |z + s dz| < h.
+    dz, z = delta[:, 2], start[:, 2]
+    climbing = np.abs(dz) > 1e-12
+    safe_dz = np.where(climbing, dz, 1.0)
+    bounds = np.sort(np.stack([(-half_height - z) / safe_dz, (half_height - z) / safe_dz]), axis=0)
+    inside_level = np.abs(z) < half_height
+    v_low = np.where(climbing, bounds[0], np.where(inside_level, -np.inf, np.inf))
+    v_high = np.where(climbing, bounds[1], np.where(inside_level, np.inf, -np.inf))
+    low = np.maximum(np.maximum(h_low, v_low), 0.0)
+    high = np.minimum(np.minimum(h_high, v_high), 1.0)
+    return low < high
 
 
 class EncounterWorld:
@@ -150,7 +185,19 @@ class EncounterWorld:
             self.min_horizontal, self.min_vertical, self.min_separation = np.full((3, n), np.inf)
             self.nmac, self.collision, self.seen = np.zeros((3, n), bool)
             self.range_rate = np.zeros(n)
-        self.duration = np.array([spec.duration_s for spec in self.specs])
+            self.intruder_position, self.intruder_heading = np.zeros((n, 3)), np.zeros(n)
+            self.relative = np.zeros((n, 3))
+            self.obstacle = ObstacleState(
+                u=np.zeros(n),
+                v=np.zeros(n),
+                pixels=np.zeros(n),
+                visible=np.zeros(n, bool),
+                range_m=np.zeros(n),
+            )
+        if rows.size == len(self.specs):
+            self.duration = np.array([spec.duration_s for spec in self.specs])
+        else:
+            self.duration[rows] = [self.specs[row].duration_s for row in rows]
         for record, value in (
             (self.min_horizontal, np.inf),
             (self.min_vertical, np.inf),
@@ -161,11 +208,15 @@ class EncounterWorld:
             (self.range_rate, 0.0),
         ):
             record[rows] = value
-        self.intruder_position, self.intruder_heading = self.track.position_and_heading(self.time)
-        self.relative = self.intruder_position - self.ownship.state.position
+        track = self.track.subset(rows)
+        position, heading = track.position_and_heading(self.time[rows])
+        self.intruder_position[rows], self.intruder_heading[rows] = position, heading
+        self.relative[rows] = position - self.ownship.state.position[rows]
         self._update_separations(self.relative, self.relative, rows)
-        self.obstacle = self.observe()
-        self.seen[rows] |= self.obstacle.visible[rows]
+        first = self.observe(rows)
+        for name, value in vars(first).items():
+            getattr(self.obstacle, name)[rows] = value
+        self.seen[rows] |= first.visible
 
     # ----------------------------------------------------------------- step
     def step(self, heading_ref: np.ndarray, bank_ref: np.ndarray) -> None:
@@ -176,9 +227,7 @@ class EncounterWorld:
         previous = self.relative
         self.relative = self.intruder_position - self.ownship.state.position
         self._update_separations(previous, self.relative, slice(None))
-        self.range_rate = (
-            np.linalg.norm(self.relative, axis=1) - np.linalg.norm(previous, axis=1)
-        ) / self.dt
+        self.range_rate = (norm(self.relative) - norm(previous)) / self.dt
         self.obstacle = self.observe()
         self.seen |= self.obstacle.visible
 
@@ -186,61 +235,49 @@ class EncounterWorld:
         """Fold the continuous-time minima over the segment previous → current into the record."""
         previous, current = previous[rows], current[rows]
         closest_3d = segment_closest(previous, current)
-        closest_h = segment_closest(previous[:, :2], current[:, :2])
-        min_h = np.linalg.norm(closest_h, axis=1)
-        vertical_at = np.abs(np.stack([previous[:, 2], current[:, 2], closest_3d[:, 2]], 1))
-        horizontal_at = np.stack(
-            [
-                np.linalg.norm(previous[:, :2], axis=1),
-                np.linalg.norm(current[:, :2], axis=1),
-                np.linalg.norm(closest_3d[:, :2], axis=1),
-            ],
-            1,
+        separation = norm(closest_3d)
+        min_horizontal = norm(segment_closest(previous[:, :2], current[:, :2]))
+        crosses_level = previous[:, 2] * current[:, 2] <= 0
+        min_vertical = np.where(
+            crosses_level, 0.0, np.minimum(np.abs(previous[:, 2]), np.abs(current[:, 2]))
         )
-        # Vertical separation where the horizontal one is smallest decides a tangent pass.
-        s = np.clip(
-            np.linalg.norm(closest_h - previous[:, :2], axis=1)
-            / np.maximum(np.linalg.norm(current[:, :2] - previous[:, :2], axis=1), 1e-12),
-            0.0,
-            1.0,
-        )
-        vertical_at_h = np.abs(previous[:, 2] + s * (current[:, 2] - previous[:, 2]))
-        nmac = np.any((horizontal_at < NMAC_HORIZONTAL_M) & (vertical_at < NMAC_VERTICAL_M), 1) | (
-            (min_h < NMAC_HORIZONTAL_M) & (vertical_at_h < NMAC_VERTICAL_M)
-        )
-        separation = np.linalg.norm(closest_3d, axis=1)
-        self.min_horizontal[rows] = np.minimum(self.min_horizontal[rows], min_h)
-        self.min_vertical[rows] = np.minimum(self.min_vertical[rows], vertical_at.min(axis=1))
+        self.min_horizontal[rows] = np.minimum(self.min_horizontal[rows], min_horizontal)
+        self.min_vertical[rows] = np.minimum(self.min_vertical[rows], min_vertical)
         self.min_separation[rows] = np.minimum(self.min_separation[rows], separation)
-        self.nmac[rows] |= nmac
+        self.nmac[rows] |= segment_enters_cylinder(
+            previous, current, NMAC_HORIZONTAL_M, NMAC_VERTICAL_M
+        )
         self.collision[rows] |= separation < self.collision_radius[rows]
 
     # -------------------------------------------------------------- observe
-    def camera_pose(self) -> tuple[np.ndarray, np.ndarray]:
+    def camera_pose(self, rows=slice(None)) -> tuple[np.ndarray, np.ndarray]:
         s = self.ownship.state
-        return self.camera.pose(s.position, body_to_world(s.roll, s.pitch, s.yaw))
+        attitude = body_to_world(s.roll[rows], s.pitch[rows], s.yaw[rows])
+        return self.camera.pose(s.position[rows], attitude)
 
     def intruder_attitude(self) -> np.ndarray:
         return self.track.attitude(self.intruder_heading, self.time)
 
-    def observe(self) -> ObstacleState:
-        """The true obstacle state ``(u, v, O)`` (module docstring)."""
-        camera_position, camera_to_world = self.camera_pose()
-        in_camera = world_to_camera(self.intruder_position, camera_position, camera_to_world)
-        uv, depth = project(in_camera, self.camera.focal_px)
-        line_of_sight = self.intruder_position - camera_position
-        range_m = np.linalg.norm(line_of_sight, axis=1)
-        direction_body = np.einsum(
-            "nji,nj->ni", self.intruder_attitude(), -line_of_sight / range_m[:, None]
+    def observe(self, rows: np.ndarray | None = None) -> ObstacleState:
+        """The true obstacle state ``(u, v, O)`` (module docstring), of all encounters or of
+        those at ``rows``."""
+        track = self.track if rows is None else self.track.subset(rows)
+        rows = slice(None) if rows is None else rows
+        camera_position, camera_to_world = self.camera_pose(rows)
+        intruder = self.intruder_position[rows]
+        uv, depth = project(
+            world_to_camera(intruder, camera_position, camera_to_world), self.camera.focal_px
+        )
+        line_of_sight = intruder - camera_position
+        range_m = np.sqrt(np.einsum("ni,ni->n", line_of_sight, line_of_sight))
+        direction_body = track.to_body(
+            -line_of_sight / range_m[:, None], self.intruder_heading[rows], self.time[rows]
         )
         area_m2 = np.zeros(len(range_m))
         for code, kind in enumerate(KINDS):
-            rows = self.track.kind == code
-            if rows.any():
-                area_m2[rows] = sum(
-                    projected_area(primitive, direction_body[rows])
-                    for primitive in CATALOGUE[kind].shape()
-                )
+            of_kind = track.kind == code
+            if of_kind.any():
+                area_m2[of_kind] = CATALOGUE[kind].area.area(direction_body[of_kind])
         in_front = depth > 0
         safe_depth = np.where(in_front, depth, 1.0)
         area_px = np.where(in_front, area_m2 * (self.camera.focal_px / safe_depth) ** 2, 0.0)
