@@ -146,19 +146,21 @@ class AvoidTask:
 
     # ------------------------------------------------------------- episodes
     def reset(self, specs: list[EncounterSpec], rows: np.ndarray | None = None) -> np.ndarray:
+        """Start ``specs``: all encounters, or only those at ``rows`` (whose observations,
+        one per row, are returned)."""
         if rows is None:
             self.world.reset(specs)
             self._exit_uv = np.zeros((self.num, 2))
-            self._previous = self._image_state()
             self._failed = np.zeros(self.num, bool)
-        else:
-            self.world.reset_rows(rows, specs)
-            self._exit_uv[rows] = 0.0
-            self._failed[rows] = False
-            fresh = self._image_state()
-            for name, value in fresh.items():
-                self._previous[name][rows] = value[rows]
-        return self._observation(self._previous, self._previous)
+            self._previous = self._image_state()
+            return self._observation(self._previous, self._previous)
+        self.world.reset_rows(rows, specs)
+        self._exit_uv[rows] = 0.0
+        self._failed[rows] = False
+        fresh = self._image_state(rows)
+        for name, value in fresh.items():
+            self._previous[name][rows] = value
+        return self._observation(fresh, fresh, rows)
 
     def references(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Map normalised actions (N, 2) to ``(ψ_ref, φ_ref)`` (module docstring)."""
@@ -197,15 +199,17 @@ class AvoidTask:
         return self._observation(current, previous), reward, terminated, truncated, goal
 
     # ---------------------------------------------------------- observation
-    def _image_state(self) -> dict[str, np.ndarray]:
+    def _image_state(self, rows=slice(None)) -> dict[str, np.ndarray]:
         """Normalised image state; out of view, the obstacle sits where it left the margin."""
         obstacle = self.world.obstacle
-        uv = np.column_stack([obstacle.u, obstacle.v]) * self._inverse_half_size
-        seen = obstacle.visible
+        uv = np.column_stack([obstacle.u[rows], obstacle.v[rows]]) * self._inverse_half_size
+        seen = obstacle.visible[rows]
         reach = np.abs(uv).max(axis=1)
-        np.copyto(self._exit_uv, uv / np.maximum(reach, 1e-12)[:, None], where=seen[:, None])
-        uv = np.where(seen[:, None], uv, self._exit_uv)
-        log_pixels = np.log1p(obstacle.pixels)
+        exit_uv = self._exit_uv[rows]
+        np.copyto(exit_uv, uv / np.maximum(reach, 1e-12)[:, None], where=seen[:, None])
+        self._exit_uv[rows] = exit_uv
+        uv = np.where(seen[:, None], uv, exit_uv)
+        log_pixels = np.log1p(obstacle.pixels[rows])
         return {
             "uv": uv,
             "size": log_pixels / self._log_image_size,
@@ -214,25 +218,23 @@ class AvoidTask:
             "visible": seen,
         }
 
-    def _observation(self, current: dict, previous: dict) -> np.ndarray:
+    def _observation(self, current: dict, previous: dict, rows=slice(None)) -> np.ndarray:
         both = current["visible"] & previous["visible"]
         dt = self.config.dt
         rates = np.where(both[:, None], (current["uv"] - previous["uv"]) / dt, 0.0)
         looming = np.where(both, (current["log_pixels"] - previous["log_pixels"]) / dt, 0.0)
         own = self.world.ownship.state
-        heading = wrap_angle(own.yaw - self.world.mission_heading) / np.pi
-        observation = np.column_stack(
-            [
-                current["uv"],
-                current["size"],
-                np.clip(rates, -RATE_LIMIT, RATE_LIMIT),
-                np.clip(looming, -RATE_LIMIT, RATE_LIMIT),
-                current["visible"],
-                np.clip(own.roll / self.config.airframe.max_bank, -1, 1),
-                heading,
-            ]
-        )
-        return observation.astype(np.float32)
+        heading = wrap_angle(own.yaw[rows] - self.world.mission_heading[rows]) / np.pi
+        bank = np.clip(own.roll[rows] / self.config.airframe.max_bank, -1, 1)
+        observation = np.empty((len(heading), 9), np.float32)
+        observation[:, 0:2] = current["uv"]
+        observation[:, 2] = current["size"]
+        observation[:, 3:5] = np.clip(rates, -RATE_LIMIT, RATE_LIMIT)
+        observation[:, 5] = np.clip(looming, -RATE_LIMIT, RATE_LIMIT)
+        observation[:, 6] = current["visible"]
+        observation[:, 7] = bank
+        observation[:, 8] = heading
+        return observation
 
     def info(self, row: int) -> dict[str, Any]:
         """Ground truth and separations of one encounter, for ``info`` dicts."""

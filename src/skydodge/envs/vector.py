@@ -103,8 +103,7 @@ class AvoidVectorEnv(VectorEnv):
             for task, rows in zip(self.tasks, self._slices, strict=True):
                 local = np.flatnonzero(ended[rows])
                 if local.size:
-                    fresh = task.reset(self._draw(local.size), rows=local)
-                    observation[rows][local] = fresh[local]
+                    observation[rows][local] = task.reset(self._draw(local.size), rows=local)
             self.episode_return[ended] = 0.0
             self.episode_length[ended] = 0
         return observation, reward, terminated, truncated, infos

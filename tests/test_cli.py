@@ -1,0 +1,113 @@
+import json
+import subprocess
+import sys
+
+import imageio.v2 as imageio
+from typer.testing import CliRunner
+
+from skydodge.cli import app
+from skydodge.sim.encounters import CPA, OwnshipInit, load_suite, spec_from_cpa
+from skydodge.sim.intruders import IntruderKind
+
+runner = CliRunner()
+
+
+def test_sim_suite_writes_a_reproducible_file(tmp_path):
+    out = tmp_path / "suite.json"
+    args = ["sim", "suite", "--count", "5", "--seed", "3", "--intruders", "bird", "--out", str(out)]
+    assert runner.invoke(app, args).exit_code == 0
+    first = out.read_bytes()
+    assert runner.invoke(app, args).exit_code == 0
+    assert out.read_bytes() == first
+    suite = load_suite(out)
+    assert len(suite) == 5 and {e.intruder.kind for e in suite.encounters} == {IntruderKind.BIRD}
+
+
+def test_sim_render_writes_a_video_of_the_encounter(tmp_path):
+    cpa = CPA(time_s=2.0, horizontal_miss_m=30.0, vertical_miss_m=0.0, relative_heading_deg=180)
+    spec = spec_from_cpa(
+        "short", OwnshipInit(), IntruderKind.FIXED_WING, 30.0, cpa, time_after_cpa_s=1.0
+    )
+    spec_file = tmp_path / "spec.json"
+    spec_file.write_text(spec.model_dump_json())
+    video = tmp_path / "short.mp4"
+    result = runner.invoke(app, ["sim", "render", "--spec", str(spec_file), "--out", str(video)])
+    assert result.exit_code == 0, result.output
+    frames = imageio.mimread(video, memtest=False)
+    assert len(frames) == 31  # 3 s at 10 frames/s, plus the first frame
+    assert frames[0].shape == (480, 640, 3)  # the 2× overlay view
+    assert "min_horizontal_m" in result.output
+
+
+def test_config_file_errors_name_the_file_and_field(tmp_path):
+    config = tmp_path / "env.toml"
+    config.write_text("[camera]\nhfov_degrees = 50\n")
+    result = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "skydodge.cli",
+            "sim",
+            "render",
+            "--suite",
+            "smoke",
+            "--config",
+            str(config),
+            "--out",
+            str(tmp_path / "x.mp4"),
+        ],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert result.returncode == 2
+    assert "env.toml" in result.stdout and "camera.hfov_degrees" in result.stdout
+    assert "Traceback" not in result.stdout + result.stderr
+
+
+def test_unknown_suite_is_one_clear_line(tmp_path):
+    result = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "skydodge.cli",
+            "sim",
+            "render",
+            "--suite",
+            "nope",
+            "--out",
+            str(tmp_path / "x.mp4"),
+        ],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    assert result.returncode == 2
+    assert "unknown suite 'nope'" in result.stdout
+    assert "Traceback" not in result.stdout + result.stderr
+    assert not (tmp_path / "x.mp4").exists()
+
+
+def test_demo_summary_is_json(tmp_path, monkeypatch):
+    # The demo on a short encounter: the full one is what `skydodge demo` flies.
+    import skydodge.cli as cli
+    from skydodge.sim import encounters
+
+    short = spec_from_cpa(
+        "demo-short",
+        OwnshipInit(),
+        IntruderKind.MULTIROTOR,
+        12.0,
+        CPA(time_s=3.0, horizontal_miss_m=5.0, vertical_miss_m=2.0, relative_heading_deg=175.0),
+        time_after_cpa_s=1.0,
+    )
+    monkeypatch.setattr(
+        encounters,
+        "generate_suite",
+        lambda *a, **k: encounters.EncounterSuite(name="d", encounters=[short]),
+    )
+    result = runner.invoke(cli.app, ["demo", "--out", str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["encounter"] == "demo-short" and summary["outcome"] == "NMAC"
+    assert (tmp_path / "encounter.mp4").stat().st_size > 0
