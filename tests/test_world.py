@@ -130,3 +130,28 @@ def test_intruder_body_vectors_match_the_attitude_matrices():
     expected = np.einsum("nji,nj->ni", attitude, vectors)
     got = world.track.to_body(vectors, world.intruder_heading, world.time)
     np.testing.assert_allclose(got, expected, atol=1e-12)
+
+
+def test_reset_rows_restarts_only_those_rows():
+    drone = GeneratorConfig(intruders=[IntruderKind.MULTIROTOR], manoeuvre_probability=0.0)
+    specs = generate_suite("d", 3, seed=5, config=drone).encounters
+    bird = generate_suite(
+        "b", 1, seed=6, config=GeneratorConfig(intruders=[IntruderKind.BIRD])
+    ).encounters[0]
+    world = EncounterWorld(PinholeCamera())
+    world.reset(specs)
+    for _ in range(30):
+        world.step(world.mission_heading, np.zeros(3))
+    before = world.ownship.state.position.copy()
+    world.reset_rows(np.array([1]), [bird])  # a bird weaves: the weave arrays must widen
+    np.testing.assert_allclose(world.time, [3.0, 0.0, 3.0])
+    np.testing.assert_array_equal(world.ownship.state.position[[0, 2]], before[[0, 2]])
+    assert world.track.weave_amplitude.shape[1] == len(bird.intruder.weave_amplitude_m)
+    fresh = EncounterWorld(PinholeCamera())
+    fresh.reset([bird])
+    np.testing.assert_allclose(world.intruder_position[1], fresh.intruder_position[0])
+    np.testing.assert_allclose(world.obstacle.pixels[1], fresh.obstacle.pixels[0])
+    for _ in range(10):
+        world.step(world.mission_heading, np.zeros(3))
+        fresh.step(fresh.mission_heading, np.zeros(1))
+    np.testing.assert_allclose(world.intruder_position[1], fresh.intruder_position[0])

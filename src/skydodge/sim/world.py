@@ -139,31 +139,47 @@ class EncounterWorld:
         n = len(specs)
         self.time = np.zeros(n)
         self.track = intruder_track(specs)
+        self.duration = np.array([spec.duration_s for spec in specs])
         self.collision_radius = np.array(
             [CATALOGUE[s.intruder.kind].collision_radius for s in specs]
         )
         self.ownship.reset(*self._ownship_initial(specs))
         self.mission_heading = self.ownship.state.yaw.copy()
+        self.min_horizontal, self.min_vertical, self.min_separation = np.full((3, n), np.inf)
+        self.nmac, self.collision, self.seen = np.zeros((3, n), bool)
+        self.range_rate = np.zeros(n)
+        self.intruder_position, self.intruder_heading = np.zeros((n, 3)), np.zeros(n)
+        self.relative = np.zeros((n, 3))
+        self.obstacle = ObstacleState(
+            u=np.zeros(n),
+            v=np.zeros(n),
+            pixels=np.zeros(n),
+            visible=np.zeros(n, bool),
+            range_m=np.zeros(n),
+        )
         self._start_measurements(np.arange(n))
 
     def reset_rows(self, rows: np.ndarray, specs: list[EncounterSpec]) -> None:
-        """Restart only the encounters at ``rows`` with new specs (kinematic backend only)."""
+        """Restart only the encounters at ``rows`` with new specs, leaving the others flying
+        (the vector env's autoreset; kinematic backend only)."""
         if not isinstance(self.ownship, KinematicOwnship):
             raise TypeError("partial resets need the kinematic ownship")
         for row, spec in zip(rows, specs, strict=True):
             self.specs[row] = spec
         fresh = intruder_track(specs)
-        if fresh.weave_amplitude.shape[1] > self.track.weave_amplitude.shape[1]:
-            self.reset(self.specs)  # wider weave arrays: rebuild everything once
-            return
+        extra = fresh.weave_amplitude.shape[1] - self.track.weave_amplitude.shape[1]
+        if extra > 0:  # a spec with more weave terms than any so far: widen, with zeros
+            self.track.weave_amplitude = np.pad(self.track.weave_amplitude, ((0, 0), (0, extra)))
+            self.track.weave_frequency = np.pad(self.track.weave_frequency, ((0, 0), (0, extra)))
         for name, value in vars(fresh).items():
             array = getattr(self.track, name)
-            if array.ndim == 2 and name.startswith("weave"):
+            if name.startswith("weave"):
                 array[rows] = 0.0
                 array[rows, : value.shape[1]] = value
             else:
                 array[rows] = value
         self.time[rows] = 0.0
+        self.duration[rows] = [spec.duration_s for spec in specs]
         self.collision_radius[rows] = [CATALOGUE[s.intruder.kind].collision_radius for s in specs]
         self.ownship.reset_rows(rows, *self._ownship_initial(specs))
         self.mission_heading[rows] = self.ownship.state.yaw[rows]
@@ -180,24 +196,6 @@ class EncounterWorld:
 
     def _start_measurements(self, rows: np.ndarray) -> None:
         """Zero the records of the encounters at ``rows`` and measure their first frame."""
-        if rows.size == len(self.specs):  # a full reset: (re)allocate every record
-            n = len(self.specs)
-            self.min_horizontal, self.min_vertical, self.min_separation = np.full((3, n), np.inf)
-            self.nmac, self.collision, self.seen = np.zeros((3, n), bool)
-            self.range_rate = np.zeros(n)
-            self.intruder_position, self.intruder_heading = np.zeros((n, 3)), np.zeros(n)
-            self.relative = np.zeros((n, 3))
-            self.obstacle = ObstacleState(
-                u=np.zeros(n),
-                v=np.zeros(n),
-                pixels=np.zeros(n),
-                visible=np.zeros(n, bool),
-                range_m=np.zeros(n),
-            )
-        if rows.size == len(self.specs):
-            self.duration = np.array([spec.duration_s for spec in self.specs])
-        else:
-            self.duration[rows] = [self.specs[row].duration_s for row in rows]
         for record, value in (
             (self.min_horizontal, np.inf),
             (self.min_vertical, np.inf),
