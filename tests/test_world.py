@@ -155,3 +155,14 @@ def test_reset_rows_restarts_only_those_rows():
         world.step(world.mission_heading, np.zeros(3))
         fresh.step(fresh.mission_heading, np.zeros(1))
     np.testing.assert_allclose(world.intruder_position[1], fresh.intruder_position[0])
+
+
+def test_shape_area_sums_the_primitive_areas():
+    from skydodge.sim.shapes import ShapeArea
+
+    directions = np.random.default_rng(3).normal(size=(50, 3))
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    for kind in IntruderKind:
+        shape = CATALOGUE[kind].shape()
+        expected = sum(projected_area(primitive, directions) for primitive in shape)
+        np.testing.assert_allclose(ShapeArea(shape).area(directions), expected, rtol=1e-12)

@@ -69,27 +69,23 @@ class ShapeArea:
     def __init__(self, shape: list[Primitive]) -> None:
         ellipsoids = [p for p in shape if p.kind == "ellipsoid"]
         boxes = [p for p in shape if p.kind == "box"]
-        # Ellipsoid: π a b c ‖diag(1/a, 1/b, 1/c) Rᵀ d‖.
-        self._ellipsoid = np.array([(p.rotation / p.half_extents).T for p in ellipsoids]).reshape(
-            -1, 3, 3
+        # Ellipsoid: π a b c ‖diag(1/a, 1/b, 1/c) Rᵀ d‖; columns of (R / axes) side by side.
+        self._ellipsoid = np.hstack(
+            [p.rotation / p.half_extents for p in ellipsoids] or [np.zeros((3, 0))]
         )
         self._ellipsoid_scale = np.array([np.pi * np.prod(p.half_extents) for p in ellipsoids])
         # Box: 4 (bc, ac, ab) · |Rᵀ d|.
-        self._box = np.array([p.rotation.T for p in boxes]).reshape(-1, 3, 3)
-        self._box_faces = np.array(
-            [4.0 * np.prod(p.half_extents) / p.half_extents for p in boxes]
-        ).reshape(-1, 3)
+        self._box = np.hstack([p.rotation for p in boxes] or [np.zeros((3, 0))])
+        self._box_faces = np.concatenate(
+            [4.0 * np.prod(p.half_extents) / p.half_extents for p in boxes] or [np.zeros(0)]
+        )
 
     def area(self, direction_body: np.ndarray) -> np.ndarray:
         """Orthographic projected area (m²) along unit directions (N, 3) in the body frame."""
-        area = np.zeros(len(direction_body))
-        if len(self._ellipsoid):
-            scaled = np.einsum("kij,nj->nki", self._ellipsoid, direction_body)
-            area += np.sqrt(np.einsum("nki,nki->nk", scaled, scaled)) @ self._ellipsoid_scale
-        if len(self._box):
-            local = np.abs(np.einsum("kij,nj->nki", self._box, direction_body))
-            area += np.einsum("nki,ki->n", local, self._box_faces)
-        return area
+        n = len(direction_body)
+        scaled = (direction_body @ self._ellipsoid).reshape(n, -1, 3)
+        area = np.sqrt(np.einsum("nki,nki->nk", scaled, scaled)) @ self._ellipsoid_scale
+        return area + np.abs(direction_body @ self._box) @ self._box_faces
 
 
 def bounding_radius(shape: list[Primitive]) -> float:
