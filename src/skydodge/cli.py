@@ -96,7 +96,7 @@ def sim_suite(
     if intruders:
         fields["intruders"] = intruders
     generator = validate(GeneratorConfig, fields, "command-line options")
-    suite = generate_suite(name or out.stem, count, seed, generator)
+    suite = generate_suite(name or out.stem, count, seed, generator, progress=True)
     save_suite(suite, out)
     colliding = sum(spec.nmac_unequipped for spec in suite.encounters)
     console.print(f"wrote {out}: {count} encounters, {colliding} colliding unequipped")

@@ -34,6 +34,7 @@ from typing import Annotated
 
 import numpy as np
 from pydantic import Field, ValidationError, model_validator
+from rich.progress import track
 
 from skydodge.config import StrictModel, atomic_write_text, describe_validation_error
 from skydodge.errors import EncounterError
@@ -384,14 +385,21 @@ class EncounterSuite(StrictModel):
 
 
 def generate_suite(
-    name: str, count: int, seed: int, config: GeneratorConfig | None = None
+    name: str,
+    count: int,
+    seed: int,
+    config: GeneratorConfig | None = None,
+    progress: bool = False,
 ) -> EncounterSuite:
     """Monte Carlo suite: ``count`` encounters from one seeded Generator (same seed, same suite)."""
     if count < 1:
         raise EncounterError(f"count must be at least 1, got {count}")
     config = config or GeneratorConfig()
     rng = np.random.default_rng(seed)
-    encounters = [draw_encounter(i, rng, config, name) for i in range(count)]
+    indices = track(
+        range(count), description=f"drawing {name}", disable=not progress, transient=True
+    )
+    encounters = [draw_encounter(i, rng, config, name) for i in indices]
     return EncounterSuite(name=name, seed=seed, generator=config, encounters=encounters)
 
 
