@@ -145,6 +145,8 @@ def test_jsbsim_backend_flies_an_episode_that_turns_away():
 
 
 def test_threaded_shards_give_the_same_episodes_as_one():
+    # Equal to rounding: NumPy's SIMD transcendental functions may round the last bit
+    # differently for an element's position in an array, so only the same split is bitwise.
     def run(threads):
         env = AvoidVectorEnv(24, pool_size=8, threads=threads)
         env.reset(seed=9)
@@ -154,5 +156,5 @@ def test_threaded_shards_give_the_same_episodes_as_one():
         return np.stack([s[0] for s in steps]), np.stack([s[1] for s in steps])
 
     one, three = run(1), run(3)
-    np.testing.assert_array_equal(one[0], three[0])
-    np.testing.assert_array_equal(one[1], three[1])
+    np.testing.assert_allclose(one[0], three[0], rtol=1e-6, atol=1e-7)
+    np.testing.assert_allclose(one[1], three[1], rtol=1e-12, atol=1e-12)

@@ -4,7 +4,10 @@ The batch is split into a few *shards*, each one :class:`~skydodge.envs.avoid.Av
 step costs a few dozen array operations per shard however many encounters there are; the shards
 step in parallel threads (NumPy releases the GIL inside its array loops), which is how a 2-core
 machine reaches its second core. Everything random happens in the calling thread, in shard
-order, so a seed fixes every episode whatever the thread timing.
+order, so a seed fixes every episode whatever the thread timing. The split is part of the
+configuration: NumPy's SIMD ``log``/``exp`` may round an element's last bit differently for its
+position in an array, so a different number of ``threads`` gives the same episodes to rounding,
+not bit for bit (the default does not depend on the machine).
 
 Episodes that end are reset in the same step (Gymnasium's ``SAME_STEP`` autoreset): the returned
 observation is the new episode's first, and the final observation and info of the old one are in
@@ -18,7 +21,6 @@ autoresets cheap while the seed still fixes every episode.
 from __future__ import annotations
 
 import itertools
-import os
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -30,6 +32,7 @@ from skydodge.errors import EnvError
 from skydodge.sim.encounters import EncounterSpec
 
 MIN_SHARD = 1024  # below this a thread costs more than it saves
+DEFAULT_THREADS = 2
 
 
 class AvoidVectorEnv(VectorEnv):
@@ -49,8 +52,8 @@ class AvoidVectorEnv(VectorEnv):
         self.config = config or EnvConfig()
         if self.config.backend != "kinematic":
             raise EnvError("the vector env runs the kinematic backend only")
-        if threads is None:
-            threads = max(1, min(os.cpu_count() or 1, num_envs // MIN_SHARD))
+        if threads is None:  # not from os.cpu_count(): the split must not depend on the machine
+            threads = max(1, min(DEFAULT_THREADS, num_envs // MIN_SHARD))
         self.num_envs = num_envs
         self.pool_size = pool_size
         bounds = np.linspace(0, num_envs, threads + 1).round().astype(int)
