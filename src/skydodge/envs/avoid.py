@@ -58,10 +58,13 @@ from skydodge.sim.render import RenderConfig, Renderer
 from skydodge.sim.world import EncounterWorld
 
 RATE_LIMIT = 3.0
+# The columns of the Avoid-v0 observation, in order (module docstring).
 STATE_FEATURES = ("u", "v", "size", "u_rate", "v_rate", "looming", "visible", "bank", "heading")
 
 
 class RewardConfig(StrictModel):
+    """The weights of the reward (module docstring)."""
+
     margin_gain: float = Field(1.0, ge=0, description="k_m")
     size_gain: float = Field(1.0, ge=0, description="k_O")
     effort_gain: float = Field(0.01, ge=0, description="k_e, per frame")
@@ -226,7 +229,7 @@ class AvoidTask:
         own = self.world.ownship.state
         heading = wrap_angle(own.yaw[rows] - self.world.mission_heading[rows]) / np.pi
         bank = np.clip(own.roll[rows] / self.config.airframe.max_bank, -1, 1)
-        observation = np.empty((len(heading), 9), np.float32)
+        observation = np.empty((len(heading), len(STATE_FEATURES)), np.float32)
         observation[:, 0:2] = current["uv"]
         observation[:, 2] = current["size"]
         observation[:, 3:5] = np.clip(rates, -RATE_LIMIT, RATE_LIMIT)
