@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 
+from skydodge.geometry import body_to_world
 from skydodge.sim.camera import CameraConfig, PinholeCamera
 from skydodge.sim.encounters import (
     CPA,
@@ -70,8 +71,9 @@ def test_obstacle_state_matches_projection_and_area():
     direction = -(world.intruder_position[0] - camera_position[0])
     direction /= np.linalg.norm(direction)
     body = world.intruder_attitude()[0].T @ direction
-    area = sum(projected_area(p, body) for p in CATALOGUE[IntruderKind.FIXED_WING].shape())
+    area = CATALOGUE[IntruderKind.FIXED_WING].area.area(body[None])[0]
     assert obstacle.pixels[0] == pytest.approx(area * (camera.focal_px / depth[0, 0]) ** 2)
+    assert area < sum(projected_area(p, body) for p in CATALOGUE[IntruderKind.FIXED_WING].shape())
     assert obstacle.visible[0]
 
 
@@ -157,12 +159,81 @@ def test_reset_rows_restarts_only_those_rows():
     np.testing.assert_allclose(world.intruder_position[1], fresh.intruder_position[0])
 
 
-def test_shape_area_sums_the_primitive_areas():
-    from skydodge.sim.shapes import ShapeArea
+def test_shape_area_is_the_silhouette_of_the_union():
+    from skydodge.sim.shapes import ShapeArea, bounding_radius, silhouette_hits
 
-    directions = np.random.default_rng(3).normal(size=(50, 3))
+    directions = np.random.default_rng(3).normal(size=(20, 3))
     directions /= np.linalg.norm(directions, axis=1, keepdims=True)
     for kind in IntruderKind:
         shape = CATALOGUE[kind].shape()
-        expected = sum(projected_area(primitive, directions) for primitive in shape)
-        np.testing.assert_allclose(ShapeArea(shape).area(directions), expected, rtol=1e-12)
+        area = ShapeArea(shape)
+        expected_sum = sum(projected_area(primitive, directions) for primitive in shape)
+        np.testing.assert_allclose(area.primitive_sum(directions), expected_sum, rtol=1e-12)
+        # A fine silhouette of the union, independent of the ratio table's grid.
+        resolution = 400
+        hits = silhouette_hits(shape, directions, resolution).any(axis=1).sum(axis=1)
+        union = hits * (2 * bounding_radius(shape) / resolution) ** 2
+        np.testing.assert_allclose(area.area(directions), union, rtol=0.06)
+
+
+def test_silhouette_of_single_primitives_matches_the_closed_form():
+    from skydodge.sim.shapes import Primitive, bounding_radius, rotation_about, silhouette_hits
+
+    directions = np.random.default_rng(4).normal(size=(10, 3))
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    for primitive in (
+        Primitive("box", [0.1, 0, 0], [0.5, 0.2, 0.1], rotation_about("z", 0.4)),
+        Primitive("ellipsoid", [0, 0.1, 0], [0.5, 0.2, 0.1], rotation_about("x", 1)),
+    ):
+        hits = silhouette_hits([primitive], directions, 300)[:, 0].sum(axis=1)
+        area = hits * (2 * bounding_radius([primitive]) / 300) ** 2
+        np.testing.assert_allclose(area, projected_area(primitive, directions), rtol=0.02)
+
+
+def test_shipped_silhouette_tables_are_current():
+    from skydodge.sim.intruders import shipped_silhouettes
+    from skydodge.sim.shapes import shape_fingerprint, union_ratio_table
+
+    tables = shipped_silhouettes()
+    shape = CATALOGUE[IntruderKind.MULTIROTOR].shape()
+    assert str(tables["multirotor_fingerprint"]) == shape_fingerprint(shape)
+    np.testing.assert_allclose(tables["multirotor_ratio"], union_ratio_table(shape))
+
+
+def test_a_stale_silhouette_table_is_a_clear_error(monkeypatch):
+    from skydodge.errors import SimError
+    from skydodge.sim import intruders
+
+    stale = dict(intruders.shipped_silhouettes()) | {"bird_fingerprint": "0" * 16}
+    monkeypatch.setattr(intruders, "shipped_silhouettes", lambda: stale)
+    fresh = intruders.IntruderType(IntruderKind.BIRD, (8.0, 18.0), 1.5, 3.0, 0.5)
+    with pytest.raises(SimError, match=r"python -m skydodge\.sim\.intruders"):
+        _ = fresh.area
+
+
+@pytest.mark.parametrize(
+    "kind, yaw",
+    [(IntruderKind.FIXED_WING, 2.8), (IntruderKind.MULTIROTOR, 0.3), (IntruderKind.BIRD, 1.9)],
+)
+def test_true_obstacle_size_matches_the_rendered_coverage(kind, yaw):
+    from skydodge.sim.render import IntruderPose, RenderConfig, Renderer, Scene
+
+    camera = PinholeCamera()
+    renderer = Renderer(camera, RenderConfig(), seed=0)
+    size = CATALOGUE[kind].size
+    shape = CATALOGUE[kind].shape()
+    for distance in (6 * size, 12 * size):
+        for elevation in (-0.05, 0.0, 0.1):
+            offset = distance * np.array([1.0, 0.2, -elevation])
+            attitude = body_to_world(0.0, 0.0, yaw)
+            truth = renderer.render(
+                Scene(
+                    np.array([0, 0, -300.0]),
+                    np.eye(3),
+                    [IntruderPose(offset + np.array([0.0, 0.0, -300.0]), attitude, shape)],
+                )
+            )[1]
+            direction = attitude.T @ (-offset / np.linalg.norm(offset))
+            analytic = CATALOGUE[kind].area.area(direction[None])[0]
+            expected = analytic * (camera.focal_px / offset[0]) ** 2
+            assert expected == pytest.approx(truth.area_px, rel=0.12)

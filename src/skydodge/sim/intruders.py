@@ -19,12 +19,23 @@ from __future__ import annotations
 
 from dataclasses import dataclass, fields
 from enum import StrEnum
-from functools import cached_property
+from functools import cache, cached_property
+from importlib import resources
+from io import BytesIO
 
 import numpy as np
 
+from skydodge.config import atomic_write_bytes
+from skydodge.errors import SimError
 from skydodge.geometry import GRAVITY, body_to_world, wrap_angle
-from skydodge.sim.shapes import Primitive, ShapeArea, bounding_radius, rotation_about
+from skydodge.sim.shapes import (
+    Primitive,
+    ShapeArea,
+    bounding_radius,
+    rotation_about,
+    shape_fingerprint,
+    union_ratio_table,
+)
 
 
 class IntruderKind(StrEnum):
@@ -103,8 +114,16 @@ class IntruderType:
 
     @cached_property
     def area(self) -> ShapeArea:
-        """Projected area of the (unflapped) shape along any direction."""
-        return ShapeArea(self.shape())
+        """Projected area of the (unflapped) shape along any direction, with the union-ratio
+        table shipped in ``skydodge/data/silhouettes.npz`` (measuring it takes seconds)."""
+        shape = self.shape()
+        tables = shipped_silhouettes()
+        if tables.get(f"{self.kind}_fingerprint") != shape_fingerprint(shape):
+            raise SimError(
+                f"the shipped silhouette table of {self.kind} does not match its shape; "
+                "regenerate it with `python -m skydodge.sim.intruders`"
+            )
+        return ShapeArea(shape, tables[f"{self.kind}_ratio"])
 
     @property
     def size(self) -> float:
@@ -126,6 +145,27 @@ CATALOGUE: dict[IntruderKind, IntruderType] = {
 
 
 KINDS: tuple[IntruderKind, ...] = tuple(IntruderKind)  # integer codes for batched arrays
+
+SILHOUETTES = "silhouettes.npz"
+
+
+@cache
+def shipped_silhouettes() -> dict[str, object]:
+    """The union-ratio tables and shape fingerprints shipped with the package."""
+    with resources.files("skydodge.data").joinpath(SILHOUETTES).open("rb") as file:
+        return dict(np.load(file))
+
+
+def write_silhouettes(path) -> None:
+    """Measure every kind's union-ratio table and write them, with fingerprints, atomically."""
+    arrays: dict[str, np.ndarray] = {}
+    for kind in IntruderKind:
+        shape = SHAPES[kind]()
+        arrays[f"{kind}_ratio"] = union_ratio_table(shape)
+        arrays[f"{kind}_fingerprint"] = np.array(shape_fingerprint(shape))
+    buffer = BytesIO()
+    np.savez_compressed(buffer, **arrays)
+    atomic_write_bytes(path, buffer.getvalue())
 
 
 @dataclass
@@ -232,3 +272,10 @@ class IntruderTrack:
             kind_type = CATALOGUE[KINDS[kind]]
             result.append(kind_type.shape(phase0 + 2 * np.pi * kind_type.flap_frequency * time))
         return result
+
+
+if __name__ == "__main__":
+    # Regenerate the shipped silhouette tables after changing a shape.
+    target = resources.files("skydodge.data").joinpath(SILHOUETTES)
+    write_silhouettes(target)
+    print(f"wrote {target}")

@@ -12,6 +12,7 @@ A box with half-extents (a, b, c) covers 4 · (b c |dₓ| + a c |d_y| + a b |d_z
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -58,15 +59,99 @@ def projected_area(primitive: Primitive, direction_body: np.ndarray) -> np.ndarr
     return 4.0 * (b * c * np.abs(d[..., 0]) + a * c * np.abs(d[..., 1]) + a * b * np.abs(d[..., 2]))
 
 
+def silhouette_hits(shape: list[Primitive], directions: np.ndarray, resolution: int) -> np.ndarray:
+    """Orthographic silhouettes: which cells of a ``resolution²`` grid, square on the shape's
+    bounding sphere and perpendicular to each direction (D, 3), each primitive covers.
+
+    Returns a boolean array (D, P, resolution²): line of sight through the cell meets the
+    primitive. Ellipsoids: the line's distance from the centre in unit-sphere space is < 1.
+    Boxes: the slab intervals along the line overlap.
+    """
+    radius = bounding_radius(shape)
+    directions = directions / np.linalg.norm(directions, axis=1, keepdims=True)
+    helper = np.where(np.abs(directions[:, [2]]) < 0.9, [[0.0, 0.0, 1.0]], [[1.0, 0.0, 0.0]])
+    across = np.cross(directions, helper)
+    across /= np.linalg.norm(across, axis=1, keepdims=True)
+    up = np.cross(directions, across)
+    offsets = (np.arange(resolution) + 0.5) / resolution * 2.0 - 1.0
+    x, y = (radius * g.ravel() for g in np.meshgrid(offsets, offsets))
+    points = (x[None, :, None] * across[:, None] + y[None, :, None] * up[:, None]).astype(
+        np.float32
+    )  # (D, G, 3); float32 halves the memory traffic of the biggest arrays
+    hits = []
+    for primitive in shape:
+        if primitive.kind == "ellipsoid":
+            # In unit-sphere space the line misses iff its distance from the centre is ≥ 1.
+            to_unit = (primitive.rotation / primitive.half_extents).astype(np.float32)
+            q = (points - primitive.centre.astype(np.float32)) @ to_unit
+            d = (directions @ to_unit)[:, None, :]
+            qd = np.sum(q * d, axis=2)
+            hits.append(np.sum(q * q, axis=2) - qd * qd / np.sum(d * d, axis=2) < 1.0)
+        else:
+            rotation = primitive.rotation.astype(np.float32)
+            origin = (points - primitive.centre.astype(np.float32)) @ rotation
+            along = (directions @ rotation)[:, None, :]
+            h = primitive.half_extents.astype(np.float32)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t1, t2 = (-h - origin) / along, (h - origin) / along
+            parallel = np.abs(along) < 1e-9
+            inside = np.abs(origin) <= h
+            low = np.where(parallel, np.where(inside, -np.inf, np.inf), np.minimum(t1, t2))
+            high = np.where(parallel, np.where(inside, np.inf, -np.inf), np.maximum(t1, t2))
+            hits.append(low.max(axis=2) <= high.min(axis=2))
+    return np.stack(hits, axis=1)
+
+
+# The view directions of the union-ratio table: azimuth uniform, elevation denser near level,
+# where encounters are seen from and where thin parts (rotor discs, wings edge-on) make the
+# silhouette change fastest.
+RATIO_AZIMUTHS = 24
+RATIO_ELEVATIONS_DEG = np.array(
+    [-90, -60, -40, -25, -15, -8, -4, -1.5, 0, 1.5, 4, 8, 15, 25, 40, 60, 90], dtype=float
+)
+RATIO_RESOLUTION = 64
+
+
+def union_ratio_table(shape: list[Primitive]) -> np.ndarray:
+    """Silhouette of the union / sum of the primitives' silhouettes, over the table's view
+    directions (elevation × azimuth). Measuring both terms on the same orthographic grid
+    cancels most of the rasterisation error, and the ratio is smooth in the direction."""
+    azimuth = np.linspace(-np.pi, np.pi, RATIO_AZIMUTHS, endpoint=False)
+    elevation = np.radians(RATIO_ELEVATIONS_DEG)
+    el, az = np.meshgrid(elevation, azimuth, indexing="ij")
+    directions = np.stack(
+        [np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), -np.sin(el)], axis=-1
+    ).reshape(-1, 3)
+    hits = silhouette_hits(shape, directions, RATIO_RESOLUTION)
+    union = hits.any(axis=1).sum(axis=1)
+    separate = hits.sum(axis=(1, 2))
+    return (union / np.maximum(separate, 1)).reshape(len(elevation), RATIO_AZIMUTHS)
+
+
+def shape_fingerprint(shape: list[Primitive]) -> str:
+    """A digest of the shape's geometry and the table's grid: a stale table is caught."""
+    digest = hashlib.sha256(
+        np.concatenate([RATIO_ELEVATIONS_DEG, [RATIO_AZIMUTHS, RATIO_RESOLUTION]]).tobytes()
+    )
+    for primitive in shape:
+        digest.update(primitive.kind.encode())
+        for array in (primitive.centre, primitive.half_extents, primitive.rotation):
+            digest.update(np.round(array, 9).tobytes())
+    return digest.hexdigest()[:16]
+
+
 class ShapeArea:
     """The projected area of a whole shape, vectorised: ``area(d)`` for directions (N, 3).
 
-    It sums :func:`projected_area` over the primitives (overlaps between them are counted
-    twice, which the docstring of ``world.py`` accounts for), with every primitive's rotation
-    and scaling folded into one stacked matrix so a batch costs a few array operations.
+    The exact sum of :func:`projected_area` over the primitives counts the parts where they
+    overlap twice (a drone's arms under its body, a wing root in the fuselage), which for a
+    multirotor is half as much again as its true silhouette. So the sum is scaled by the
+    union ratio (:func:`union_ratio_table`), interpolated bilinearly in azimuth and
+    elevation. Every primitive's rotation and scaling is folded into stacked matrices, so a
+    batch costs a few array operations.
     """
 
-    def __init__(self, shape: list[Primitive]) -> None:
+    def __init__(self, shape: list[Primitive], union_ratio: np.ndarray | None = None) -> None:
         ellipsoids = [p for p in shape if p.kind == "ellipsoid"]
         boxes = [p for p in shape if p.kind == "box"]
         # Ellipsoid: π a b c ‖diag(1/a, 1/b, 1/c) Rᵀ d‖; columns of (R / axes) side by side.
@@ -79,13 +164,33 @@ class ShapeArea:
         self._box_faces = np.concatenate(
             [4.0 * np.prod(p.half_extents) / p.half_extents for p in boxes] or [np.zeros(0)]
         )
+        self._union_ratio = union_ratio_table(shape) if union_ratio is None else union_ratio
+        if self._union_ratio.shape != (len(RATIO_ELEVATIONS_DEG), RATIO_AZIMUTHS):
+            raise ValueError(f"union ratio table has shape {self._union_ratio.shape}")
 
-    def area(self, direction_body: np.ndarray) -> np.ndarray:
-        """Orthographic projected area (m²) along unit directions (N, 3) in the body frame."""
+    def primitive_sum(self, direction_body: np.ndarray) -> np.ndarray:
+        """Σ of the primitives' exact projected areas (m²), overlaps counted twice."""
         n = len(direction_body)
         scaled = (direction_body @ self._ellipsoid).reshape(n, -1, 3)
         area = np.sqrt(np.einsum("nki,nki->nk", scaled, scaled)) @ self._ellipsoid_scale
         return area + np.abs(direction_body @ self._box) @ self._box_faces
+
+    def area(self, direction_body: np.ndarray) -> np.ndarray:
+        """Orthographic projected area (m²) of the shape along unit directions (N, 3)."""
+        x, y, z = direction_body.T
+        nodes = RATIO_ELEVATIONS_DEG
+        elevation = np.degrees(np.arcsin(np.clip(-z, -1.0, 1.0)))
+        row = np.interp(elevation, nodes, np.arange(len(nodes), dtype=float))
+        col = (np.arctan2(y, x) + np.pi) / (2 * np.pi) * RATIO_AZIMUTHS
+        r0 = np.minimum(row.astype(int), len(nodes) - 2)
+        c0 = col.astype(int) % RATIO_AZIMUTHS
+        c1 = (c0 + 1) % RATIO_AZIMUTHS
+        fr, fc = row - r0, col - np.floor(col)
+        table = self._union_ratio
+        ratio = (1 - fr) * ((1 - fc) * table[r0, c0] + fc * table[r0, c1]) + fr * (
+            (1 - fc) * table[r0 + 1, c0] + fc * table[r0 + 1, c1]
+        )
+        return self.primitive_sum(direction_body) * ratio
 
 
 def bounding_radius(shape: list[Primitive]) -> float:

@@ -7,9 +7,10 @@ measures, from the truth:
 * the **obstacle state** ``(u, v, O)`` the method works with — the intruder's centre in image
   coordinates and the pixels it covers — computed analytically (no rendering): the centre is
   projected through the pinhole, and ``O`` is the intruder's orthographic projected area
-  (``shapes.projected_area`` summed over its primitives) scaled by ``(f / depth)²`` and clipped
-  to the image. The renderer's mask gives the exact pixel count of a drawn frame; this analytic
-  ``O`` is its expectation, fast enough for millions of steps per second;
+  (``shapes.ShapeArea``: the primitives' closed-form areas, corrected for their overlaps)
+  scaled by ``(f / depth)²`` and clipped to the image. The renderer's coverage gives the exact
+  area of a drawn frame; this analytic ``O`` agrees with it to about 10% (tested), and is fast
+  enough for millions of steps per second;
 * the **separations** between ownship and intruder (horizontal, vertical, 3-D) with their minima
   over continuous time: between two frames the relative motion is taken as linear and the
   closest point on that segment is used, so a fast pass between frames is not missed;
