@@ -158,7 +158,7 @@ def pybullet_rate(seconds: float, width: int = 320, height: int = 240) -> float:
 
 
 def run_sim_benchmark(
-    seconds: float = 3.0, num_envs: int = 8192, batch: int = 64, progress: bool = False
+    seconds: float = 3.0, num_envs: int = 16384, batch: int = 64, progress: bool = False
 ) -> dict[str, float]:
     """All figures of this benchmark, measured in one run (module docstring)."""
     steps = [
