@@ -11,13 +11,14 @@ from __future__ import annotations
 import os
 import tempfile
 import tomllib
+from collections.abc import Callable
 from pathlib import Path
 from typing import TypeVar
 
 import tomli_w
 from pydantic import BaseModel, ConfigDict, ValidationError
 
-from skydodge.errors import ConfigError
+from skydodge.errors import ConfigError, SkydodgeError
 
 
 class StrictModel(BaseModel):
@@ -47,16 +48,32 @@ def validate(model: type[Model], data: object, source: str) -> Model:
         raise ConfigError(describe_validation_error(error, source)) from None
 
 
-def load_toml(model: type[Model], path: str | os.PathLike) -> Model:
-    """Read and validate a TOML file; missing, unreadable or invalid files raise ConfigError."""
+def load_validated(
+    model: type[Model],
+    path: str | os.PathLike,
+    parse: Callable[[str], object],
+    error: type[SkydodgeError] = ConfigError,
+    what: str = "config file",
+) -> Model:
+    """Read a text file, ``parse`` it (``tomllib.loads``, ``json.loads`` …) and validate it as
+    ``model``. A missing, unreadable, unparsable or invalid file raises ``error`` with a message
+    that names the file (and, for invalid data, every field at fault)."""
     path = Path(path)
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        data = parse(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
-        raise ConfigError(f"config file not found: {path}") from None
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as error:
-        raise ConfigError(f"cannot read config file {path}: {error}") from None
-    return validate(model, data, str(path))
+        raise error(f"{what} not found: {path}") from None
+    except (OSError, UnicodeDecodeError, ValueError) as reason:  # decode errors are ValueErrors
+        raise error(f"cannot read {what} {path}: {reason}") from None
+    try:
+        return model.model_validate(data)
+    except ValidationError as invalid:
+        raise error(describe_validation_error(invalid, str(path))) from None
+
+
+def load_toml(model: type[Model], path: str | os.PathLike) -> Model:
+    """Read and validate a TOML config file."""
+    return load_validated(model, path, tomllib.loads)
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:

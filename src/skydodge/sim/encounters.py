@@ -36,7 +36,7 @@ import numpy as np
 from pydantic import Field, ValidationError, model_validator
 from rich.progress import track
 
-from skydodge.config import StrictModel, atomic_write_text, describe_validation_error
+from skydodge.config import StrictModel, atomic_write_text, load_validated
 from skydodge.errors import EncounterError
 from skydodge.geometry import wrap_angle
 from skydodge.sim.intruders import CATALOGUE, IntruderKind
@@ -409,28 +409,12 @@ def save_suite(suite: EncounterSuite, path: str | os.PathLike) -> None:
 
 def load_suite(path: str | os.PathLike) -> EncounterSuite:
     """Read a suite file; unreadable or invalid files raise EncounterError naming the file."""
-    path = Path(path)
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise EncounterError(f"encounter suite file not found: {path}") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise EncounterError(f"cannot read encounter suite {path}: {error}") from None
-    try:
-        return EncounterSuite.model_validate(data)
-    except ValidationError as error:
-        raise EncounterError(describe_validation_error(error, str(path))) from None
+    return load_validated(EncounterSuite, path, json.loads, EncounterError, "encounter suite")
 
 
 def load_spec(path: str | os.PathLike) -> EncounterSpec:
     """Read one encounter spec from a JSON file."""
-    path = Path(path)
-    try:
-        return EncounterSpec.model_validate_json(path.read_bytes())
-    except FileNotFoundError:
-        raise EncounterError(f"encounter spec file not found: {path}") from None
-    except ValidationError as error:
-        raise EncounterError(describe_validation_error(error, str(path))) from None
+    return load_validated(EncounterSpec, path, json.loads, EncounterError, "encounter spec")
 
 
 def named_suites() -> list[str]:
