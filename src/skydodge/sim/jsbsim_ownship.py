@@ -94,6 +94,7 @@ from skydodge.sim.ownship import (
     OwnshipModel,
     OwnshipState,
     bank_command,
+    initial_conditions,
 )
 
 FOOT = 0.3048  # m
@@ -172,22 +173,12 @@ class JSBSimOwnship(OwnshipModel):
         )
         self._radii = _tangent_plane_radii(self.origin[0])
         self._fleet: list[_Aircraft] = []
-        self._state: OwnshipState | None = None
         self._time_left = 0.0
-
-    @property
-    def state(self) -> OwnshipState:
-        if self._state is None:
-            raise RuntimeError("call reset() before reading the ownship state")
-        return self._state
 
     def reset(self, position: np.ndarray, heading: np.ndarray, airspeed: np.ndarray) -> None:
         """Load, place and trim a fresh FDMExec per aircraft (~10 ms each), so a reset replays
         exactly whatever flew before."""
-        position = np.atleast_2d(np.asarray(position, dtype=float))
-        n = len(position)
-        heading = np.broadcast_to(np.asarray(heading, dtype=float), (n,))
-        airspeed = np.broadcast_to(np.asarray(airspeed, dtype=float), (n,))
+        position, heading, airspeed = initial_conditions(position, heading, airspeed)
         self._check_envelope(position, airspeed)
         lat, lon, altitude = self._to_geodetic(position)
         self._fleet = [

@@ -100,11 +100,14 @@ class OwnshipModel(abc.ABC):
     action ``(ψ_ref, φ_ref)``; altitude and airspeed are held at their reset values."""
 
     config: AirframeConfig
+    _state: OwnshipState | None = None
 
     @property
-    @abc.abstractmethod
     def state(self) -> OwnshipState:
         """The current state (a view the caller must not modify)."""
+        if self._state is None:
+            raise RuntimeError("call reset() before reading the ownship state")
+        return self._state
 
     @property
     def num(self) -> int:
@@ -119,26 +122,26 @@ class OwnshipModel(abc.ABC):
         """Fly the references for ``duration`` seconds."""
 
 
+def initial_conditions(position, heading, airspeed) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Positions (N, 3) and headings and airspeeds broadcast to (N,), as fresh float arrays."""
+    position = np.array(np.atleast_2d(position), dtype=float)
+    n = len(position)
+    heading = np.array(np.broadcast_to(np.asarray(heading, dtype=float), (n,)))
+    airspeed = np.array(np.broadcast_to(np.asarray(airspeed, dtype=float), (n,)))
+    return position, heading, airspeed
+
+
 class KinematicOwnship(OwnshipModel):
     """Point-mass fixed-wing aircraft in coordinated flight, batched in NumPy (equations above)."""
 
     def __init__(self, config: AirframeConfig | None = None) -> None:
         self.config = config or AirframeConfig()
-        self._state: OwnshipState | None = None
         self._altitude_ref = np.zeros(0)
         self._airspeed_ref = np.zeros(0)
 
-    @property
-    def state(self) -> OwnshipState:
-        if self._state is None:
-            raise RuntimeError("call reset() before reading the ownship state")
-        return self._state
-
     def reset(self, position: np.ndarray, heading: np.ndarray, airspeed: np.ndarray) -> None:
-        position = np.atleast_2d(np.asarray(position, dtype=float)).copy()
+        position, heading, airspeed = initial_conditions(position, heading, airspeed)
         n = len(position)
-        heading = np.broadcast_to(np.asarray(heading, dtype=float), (n,)).copy()
-        airspeed = np.broadcast_to(np.asarray(airspeed, dtype=float), (n,)).copy()
         self._altitude_ref = -position[:, 2].copy()
         self._airspeed_ref = airspeed.copy()
         zeros = np.zeros(n)
