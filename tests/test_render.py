@@ -149,3 +149,62 @@ def test_invalid_render_config_is_a_config_error(data):
 def test_presets_fill_fields_and_overrides_win():
     dusk = RenderConfig(preset="dusk", cloud_cover=0.0)
     assert dusk.cloud_cover == 0.0 and dusk.sun_elevation_deg < 5
+
+
+def varied_scenes(count, seed=0):
+    """Level-ish cameras with fixed-wing, multirotor and bird intruders at many ranges."""
+    from skydodge.sim.intruders import bird_shape, fixed_wing_shape, multirotor_shape
+
+    rng = np.random.default_rng(seed)
+    shapes = [fixed_wing_shape(), multirotor_shape(), bird_shape(0.5)]
+    scenes = []
+    for i in range(count):
+        attitude = body_to_world(*rng.uniform(-0.3, 0.3, 2), rng.uniform(-np.pi, np.pi))
+        ahead = attitude @ np.array([rng.uniform(5.0, 1500.0), *rng.uniform(-40.0, 40.0, 2)])
+        position = np.array([0.0, 0.0, -ALTITUDE]) + ahead
+        pose = IntruderPose(position, body_to_world(0.0, 0.0, rng.uniform(0, 6)), shapes[i % 3])
+        scenes.append(Scene(np.array([0.0, 0.0, -ALTITUDE]), attitude, [pose], time=float(i)))
+    return scenes
+
+
+def test_batch_over_threads_equals_single_renders():
+    config = RenderConfig(preset="low_sun", noise_std=0.0)  # no noise: offsets do not matter
+    scenes = varied_scenes(12)
+    images, truths = Renderer(CAMERA, config, seed=2).render_batch(scenes)
+    single = Renderer(CAMERA, config, seed=2)
+    assert sum(t.visible for t in truths) >= 6
+    for scene, image, truth in zip(scenes, images, truths, strict=True):
+        alone, alone_truth = single.render(scene)
+        assert np.array_equal(image, alone)
+        assert np.array_equal(truth.mask, alone_truth.mask)
+        assert np.array_equal(truth.coverage, alone_truth.coverage)
+        assert truth.bbox == alone_truth.bbox and truth.pixels == alone_truth.pixels
+
+
+def test_same_seed_batches_are_identical_with_noise():
+    scenes = varied_scenes(10, seed=4)
+    first = Renderer(CAMERA, RenderConfig(), seed=9).render_batch(scenes)[0]
+    second = Renderer(CAMERA, RenderConfig(), seed=9).render_batch(scenes)[0]
+    assert np.array_equal(first, second)
+
+
+def test_renderers_with_the_same_seed_share_their_textures():
+    first, second = (Renderer(CAMERA, RenderConfig(), seed=11) for _ in range(2))
+    assert first._ground[0].texture is second._ground[0].texture
+    assert first._cloud.texture is second._cloud.texture
+    assert first._noise_up is second._noise_up
+
+
+def test_large_target_cast_per_primitive_box_matches_the_stacked_cast(renderer, monkeypatch):
+    from skydodge.sim import render_intruders
+    from skydodge.sim.intruders import multirotor_shape
+
+    pose = IntruderPose(
+        np.array([1.5, 0.1, -ALTITUDE]), body_to_world(0, 0, 0.3), multirotor_shape()
+    )
+    _, split = renderer.render(scene([pose]))
+    monkeypatch.setattr(render_intruders, "SPLIT_SAMPLES", 10**12)
+    _, stacked = renderer.render(scene([pose]))
+    assert split.pixels > 1000, split.pixels
+    assert np.array_equal(split.mask, stacked.mask)
+    np.testing.assert_allclose(split.coverage, stacked.coverage, atol=1e-6)

@@ -9,22 +9,32 @@ Everything behind the intruders is a function of the ray direction and two horiz
 1. *Smooth terms on a coarse grid.* The sky colour (zenith→horizon gradient plus sun glow, or
    the haze colour below the horizon) and the atmospheric transmittance (ground haze below the
    horizon, cloud haze above it: the two regions are disjoint, so one map holds both) vary
-   slowly with direction. They are evaluated on a grid four times coarser, vectorised over the
-   whole batch, and bilinearly upsampled with ``cv2.resize``. Both are continuous across the
-   horizon (transmittance → 0 there, and the haze colour is the horizon colour).
+   slowly with direction. They are evaluated on a grid eight times coarser, vectorised over
+   the batch, and bilinearly upsampled with ``cv2.resize`` (a grid four times coarser differs
+   by a few grey levels in a band along the horizon only, for four times the cost). Both are
+   continuous across the horizon (transmittance → 0 there, the haze colour is the horizon's).
 2. *Planes by homography.* A plane maps to the image by a homography, so the ground texture
-   and the cloud layer are each one ``cv2.warpPerspective`` (``BORDER_WRAP`` tiles them), each
-   over the bounding box of its side of the horizon only. The horizon itself is a half-plane
-   edge, drawn as an anti-aliased polygon, so it is sharp and exact for any roll and pitch.
+   and the cloud layer are each warped with ``cv2.warpPerspective``, each over the bounding
+   box of its side of the horizon only. The ground uses area-averaged mip levels, each warped
+   over its own band of distance only (the band edges are straight lines in the image).
+   Texture size matters more than pixel count: a warp that minifies a large texture misses
+   the cache on every pixel, so the far bands use small, coarse levels. The horizon itself is
+   a half-plane edge, drawn as an anti-aliased polygon, so it is sharp and exact for any roll
+   and pitch.
 3. *Compositing in uint8* with OpenCV's saturating arithmetic into preallocated buffers:
    ground ``L = S − (S − G)·T`` (airlight S, texture G, transmittance T; the ground albedo is
    darker than the haze), clouds ``L = S·(1 − αT) + c(α)·αT``.
-4. *Intruders* are ray-cast exactly, only inside their projected bounding box, supersampled
-   (see :mod:`skydodge.sim.render_intruders`), shaded Lambertian + hemispheric sky light, hazed
-   by their range, and composited with their coverage.
+4. *Intruders* are ray-cast exactly, only inside the projected bounding boxes of their
+   primitives, supersampled (see :mod:`skydodge.sim.render_intruders`), shaded Lambertian +
+   hemispheric sky light, hazed by their range, and composited with their coverage.
 5. *Sensor*: optical Gaussian blur, optional motion blur from the camera's angular rate, and
    Gaussian noise taken from a pre-generated buffer at a random offset. Exposure is folded into
    every colour and texture once, at construction.
+
+The lit textures and the noise buffer (~100 MB together) are cached by seed and lighting, so a
+second renderer with the same seed (an environment's seeded reset) is made in a millisecond.
+``render_batch`` deals frames to two threads; the per-frame work is almost all OpenCV calls,
+which release the GIL (how much that gains depends on the machine's cores).
 
 The cloud layer is a plane at ``cloud_altitude_m`` rather than a dome at infinity: a real
 stratocumulus deck foreshortens toward the horizon and drifts past with parallax, which a
@@ -35,12 +45,14 @@ gamma-encoded after shading; ``exposure`` is a linear gain.
 
 Determinism: the textures and the noise buffer come from the seed; each frame then draws its
 noise offset from the renderer's Generator, so frame N depends on the seed *and* on how many
-frames were rendered before it (in call order; within a batch, in scene order).
+frames were rendered before it (in call order; within a batch, in scene order), not on how a
+batch is split over threads.
 """
 
 from __future__ import annotations
 
 import functools
+import math
 import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -66,10 +78,12 @@ Preset = Literal["clear", "hazy", "overcast", "low_sun", "dusk"]
 RGB = tuple[float, float, float]
 
 # Ground mip levels and the distance (m) out to which each is used: footprint-matched for
-# altitudes of a few hundred metres. The last level reaches to where haze hides the ground.
-GROUND_LEVELS = ((0, 450.0), (2, 3_000.0), (4, 25_000.0))
+# altitudes of a few hundred metres. The last level reaches to where haze hides the ground;
+# it is coarse (48 m texels, 5 MB padded), which is what keeps its warp in the cache.
+GROUND_LEVELS = ((0, 450.0), (2, 3_000.0), (5, 25_000.0))
 CLOUD_REACH_M = 25_000.0
-COARSE = 4  # the smooth terms are evaluated every COARSE pixels
+CLOUD_LEVEL = 1  # cloud mip: 20 m texels, two per cell of the finest noise octave
+COARSE = 8  # the smooth terms are evaluated every COARSE pixels
 GAMMA = 1.0 / 2.2
 VISIBILITY_CONTRAST = 3.912  # −ln(0.02): meteorological visibility is where contrast falls to 2 %
 
@@ -281,6 +295,40 @@ def _textures(seed: int) -> tuple[np.ndarray, np.ndarray]:
     return ground_texture(rng), cloud_density(rng)
 
 
+@functools.lru_cache(maxsize=2)
+def _ground_levels(seed: int, gain: RGB, texel_m: float) -> tuple[_TextureLevel, ...]:
+    """The lit, padded ground mip levels (~45 MB), cached so that renderers with the same seed
+    and lighting (an environment resets with a fresh renderer) share them."""
+    lit = np.clip(_textures(seed)[0] * np.float32(gain), 0, 255).astype(np.uint8)
+    levels = tuple(_TextureLevel.mip(lit, texel_m, level, reach) for level, reach in GROUND_LEVELS)
+    for level in levels:
+        level.texture.setflags(write=False)
+    return levels
+
+
+@functools.lru_cache(maxsize=2)
+def _cloud_level(seed: int, cover: float, texel_m: float) -> _TextureLevel:
+    """Cloud opacity α (uint8, padded, ~40 MB) from density and cover, cached like the ground."""
+    density = _textures(seed)[1]
+    size = CLOUD_TEXELS >> CLOUD_LEVEL
+    density = cv2.resize(density, (size, size), interpolation=cv2.INTER_AREA)
+    alpha = np.clip((density - (1.0 - cover)) / 0.22, 0.0, 1.0)
+    alpha = alpha * alpha * (3.0 - 2.0 * alpha) * min(1.0, 1.5 * cover + 0.4)
+    level = _TextureLevel.padded(np.round(alpha * 255).astype(np.uint8), texel_m, CLOUD_REACH_M)
+    level.texture.setflags(write=False)
+    return level
+
+
+@functools.lru_cache(maxsize=4)
+def _noise(seed: int, std: float, height: int, width: int) -> tuple[np.ndarray, np.ndarray]:
+    """Sensor noise buffer of twice the frame size, as its positive and negative parts."""
+    noise = np.round(np.random.default_rng(seed).normal(0.0, std, (2 * height, 2 * width, 3)))
+    up, down = np.clip(noise, 0, 255).astype(np.uint8), np.clip(-noise, 0, 255).astype(np.uint8)
+    up.setflags(write=False)
+    down.setflags(write=False)
+    return up, down
+
+
 class _Buffers:
     """Per-worker scratch images. Preallocated because fresh large allocations page-fault on
     every frame, which costs more than the arithmetic."""
@@ -318,22 +366,13 @@ class Renderer:
         sun_light = config.sun_intensity * max(-self._sun[2], 0.0) * config.sun_rgb
         sky_light = config.ambient_intensity * np.array([0.85, 0.92, 1.0])
         self._sky_light, self._sun_light = sky_light, config.sun_intensity * config.sun_rgb
-        ground_gain = (sun_light + sky_light) ** GAMMA * gain
+        ground_gain = tuple(float(g) for g in (sun_light + sky_light) ** GAMMA * gain)
 
-        ground, density = _textures(int(self._rng.integers(2**62)))
-        lit = np.clip(ground * ground_gain.astype(np.float32), 0, 255).astype(np.uint8)
-        self._ground_levels = [
-            _TextureLevel.mip(lit, config.ground_texel_m, level, reach)
-            for level, reach in GROUND_LEVELS
-        ]
-
-        # Cloud opacity α from density and cover; brightness falls with density (shaded cores).
-        self._cloud_scale = config.cloud_scale_m * 4 / CLOUD_TEXELS
-        alpha = np.clip((density - (1.0 - config.cloud_cover)) / 0.22, 0.0, 1.0)
-        alpha = alpha * alpha * (3.0 - 2.0 * alpha) * min(1.0, 1.5 * config.cloud_cover + 0.4)
-        self._cloud = _TextureLevel.padded(
-            np.round(alpha * 255).astype(np.uint8), self._cloud_scale, CLOUD_REACH_M
-        )
+        texture_seed, noise_seed = (int(x) for x in self._rng.integers(2**62, size=2))
+        self._ground = _ground_levels(texture_seed, ground_gain, config.ground_texel_m)
+        self._cloud_scale = config.cloud_scale_m * 4 / CLOUD_TEXELS * 2**CLOUD_LEVEL
+        self._cloud = _cloud_level(texture_seed, config.cloud_cover, self._cloud_scale)
+        # Cloud brightness falls with density (shaded cores): light c(α)·α per opacity level.
         level = np.arange(256) / 255.0
         top = min(1.0, float(np.mean(sun_light + 1.6 * sky_light)) ** GAMMA * gain)
         self._cloud_lut = np.round(255 * top * (1.0 - 0.45 * level**2) * level).astype(np.uint8)
@@ -348,6 +387,7 @@ class Renderer:
         self._coarse_shape = (coarse_h, coarse_w)
         # Pixel (x, y, 1) → camera ray (f, u, v).
         self._pixel_to_ray = np.array([[0, 0, f], [1, 0, 0.5 - w / 2], [0, 1, 0.5 - h / 2]])
+        self._rect = [(-1.5, -1.5), (w + 0.5, -1.5), (w + 0.5, h + 0.5), (-1.5, h + 0.5)]
 
         self._zenith = np.array(config.sky_zenith_rgb, np.float32) * gain
         self._horizon = np.array(config.sky_horizon_rgb, np.float32) * gain
@@ -356,9 +396,7 @@ class Renderer:
         )
 
         # Sensor noise: a buffer twice the frame, read at a random offset each frame.
-        noise = np.round(self._rng.normal(0.0, config.noise_std, (2 * h, 2 * w, 3)))
-        self._noise_up = np.clip(noise, 0, 255).astype(np.uint8)
-        self._noise_down = np.clip(-noise, 0, 255).astype(np.uint8)
+        self._noise_up, self._noise_down = _noise(noise_seed, config.noise_std, h, w)
         self._blur = _gaussian_size(config.blur_sigma_px)
 
         self._workers = min(2, os.cpu_count() or 1)
@@ -366,6 +404,12 @@ class Renderer:
         self._pool: ThreadPoolExecutor | None = None
 
     # ----------------------------------------------------------------------------- interface
+
+    def reseed(self, seed: int | np.random.Generator) -> None:
+        """Restart the per-frame random stream (the noise offsets) without rebuilding textures:
+        after ``reseed(s)`` the N-th frame depends only on the textures, ``s`` and N. This is
+        how an environment's seeded reset stays reproducible at no cost."""
+        self._rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
 
     def render(self, scene: Scene) -> tuple[np.ndarray, GroundTruth]:
         """One frame: RGB image (H, W, 3) uint8 and its ground truth."""
@@ -376,49 +420,54 @@ class Renderer:
         self, scenes: list[Scene], out: np.ndarray | None = None
     ) -> tuple[np.ndarray, list[GroundTruth]]:
         """Many frames at once: images (N, H, W, 3) uint8 (written into ``out`` if given, which
-        saves the allocation) and one ground truth per scene, split over two threads."""
+        saves the allocation) and one ground truth per scene.
+
+        Frames are dealt to two threads in turn (frame i to thread i mod 2). Nearly all of a
+        frame's time is spent in OpenCV calls, which release the GIL, so the threads overlap.
+        Each frame depends only on its scene and its noise offset (drawn here, in order), so
+        the result does not depend on the split.
+        """
         w, h = self._size
         n = len(scenes)
         if out is None:
             out = np.empty((n, h, w, 3), np.uint8)
         elif out.shape != (n, h, w, 3) or out.dtype != np.uint8:
             raise RenderError(f"out must be a ({n}, {h}, {w}, 3) uint8 array, got {out.shape}")
+        for scene in scenes:
+            _check_scene(scene)
         offsets = self._rng.integers(0, (h, w), size=(n, 2))  # drawn in order: deterministic
+        # One lazily zeroed block for the whole batch: only the pages under targets are touched.
+        coverage, mask = np.zeros((n, h, w), np.float32), np.zeros((n, h, w), bool)
         truths: list[GroundTruth | None] = [None] * n
-        chunks = np.array_split(np.arange(n), self._workers if n >= 8 else 1)
-        jobs = [(chunk, self._buffers[k]) for k, chunk in enumerate(chunks) if len(chunk)]
+        workers = self._workers if n >= 8 else 1
 
-        def work(job: tuple[np.ndarray, _Buffers]) -> None:
-            chunk, buffers = job
-            self._render_chunk(
-                [scenes[i] for i in chunk],
-                out[chunk[0] : chunk[-1] + 1],
-                offsets[chunk],
-                buffers,
-                truths,
-                int(chunk[0]),
-            )
+        def work(worker: int) -> None:
+            frames = range(worker, n, workers)
+            positions = np.array([scenes[i].camera_position for i in frames], np.float64)
+            rotations = np.array([scenes[i].camera_to_world for i in frames], np.float64)
+            sky, transmittance = self._smooth_terms(positions, rotations)
+            buffers = self._buffers[worker]
+            for k, i in enumerate(frames):
+                truths[i] = self._render_one(
+                    scenes[i],
+                    sky[k],
+                    transmittance[k],
+                    offsets[i],
+                    buffers,
+                    out[i],
+                    coverage[i],
+                    mask[i],
+                )
 
-        if len(jobs) == 1:
-            work(jobs[0])
+        if workers == 1:
+            work(0)
         else:
             if self._pool is None:
                 self._pool = ThreadPoolExecutor(self._workers, thread_name_prefix="render")
-            list(self._pool.map(work, jobs))
+            list(self._pool.map(work, range(workers)))
         return out, truths  # type: ignore[return-value]
 
     # ------------------------------------------------------------------------------ internals
-
-    def _render_chunk(self, scenes, out, offsets, buffers, truths, first) -> None:
-        for scene in scenes:
-            _check_scene(scene)
-        positions = np.array([s.camera_position for s in scenes], dtype=np.float64)
-        rotations = np.array([s.camera_to_world for s in scenes], dtype=np.float64)
-        sky, transmittance = self._smooth_terms(positions, rotations)
-        for k, scene in enumerate(scenes):
-            truths[first + k] = self._render_one(
-                scene, sky[k], transmittance[k], offsets[k], buffers, out[k]
-            )
 
     def _smooth_terms(self, positions: np.ndarray, rotations: np.ndarray):
         """Sky/haze colour (N, h, w, 3) and transmittance (N, h, w) uint8 on the coarse grid."""
@@ -447,7 +496,9 @@ class Renderer:
         trans8 = (transmittance * 255.0 + 0.5).astype(np.uint8).reshape(shape)
         return sky8, trans8
 
-    def _render_one(self, scene, sky, transmittance, offset, buf: _Buffers, out) -> GroundTruth:
+    def _render_one(
+        self, scene, sky, transmittance, offset, buf: _Buffers, out, coverage, mask
+    ) -> GroundTruth:
         w, h = self._size
         frame = buf.frame
         cv2.resize(sky, (w, h), dst=frame, interpolation=cv2.INTER_LINEAR)
@@ -455,18 +506,18 @@ class Renderer:
 
         position, rotation = scene.camera_position, scene.camera_to_world
         homography = rotation @ self._pixel_to_ray  # pixel → world ray direction
-        horizon = homography[2]  # world-down component of the ray: > 0 is ground
-        ground_poly = _clip_rect(horizon, w, h, 1.0)
-        sky_poly = _clip_rect(horizon, w, h, -1.0)
+        horizon = tuple(homography[2].tolist())  # world-down component of the ray: > 0 is ground
+        ground_poly = _clip(self._rect, horizon)
+        sky_poly = _clip(self._rect, (-horizon[0], -horizon[1], -horizon[2]))
 
-        if sky_poly is not None:
+        if sky_poly:
             self._draw_sun(frame, rotation)
-        if ground_poly is not None:
+        if ground_poly:
             self._draw_ground(buf, position, homography, ground_poly, sky_poly)
-        if sky_poly is not None and self._clouds and -position[2] < self.config.cloud_altitude_m:
+        if sky_poly and self._clouds and -position[2] < self.config.cloud_altitude_m:
             self._draw_clouds(buf, position, homography, sky_poly, ground_poly, scene.time)
 
-        truth = self._draw_intruders(frame, scene)
+        truth = self._draw_intruders(frame, scene, coverage, mask)
         self._sensor(buf, scene, offset, out)
         return truth
 
@@ -491,27 +542,38 @@ class Renderer:
         )
 
     def _draw_ground(self, buf, position, homography, ground_poly, sky_poly) -> None:
-        """Warp the ground mip levels, each over its band of distance (far first; nearer bands
-        are copied in through a band mask), then haze the result."""
+        """Warp each ground mip level over its own band of distance, then haze the result.
+
+        The ground nearer than a distance d is a half-plane of the image: where the ray's
+        down component exceeds f·sin(depression of d). Levels are drawn far to near; the
+        farthest straight into the texture buffer, each nearer one through a mask of its
+        half-plane. Each warp covers only the box of its band (widened by two pixels on the
+        far side and one all round, so that no ground pixel is left unwritten).
+        """
         w, h = self._size
         x0, y0, x1, y1 = _poly_roi(ground_poly, w, h)
-        roi = (slice(y0, y1), slice(x0, x1))
         altitude = -position[2]
-        ground_line = homography[2]
+        a, b, c = homography[2].tolist()
         focal = self.camera.focal_px
-        for index, level in enumerate(reversed(self._ground_levels)):
-            if index == 0:  # the farthest level fills the whole ground box
-                bx0, by0, bx1, by1, target = x0, y0, x1, y1, buf.texture4
-            else:  # the band nearer than far_m: the ray's depression sine exceeds that of far_m
-                sine = altitude / np.hypot(altitude, level.far_m)
-                line = ground_line - np.array([0.0, 0.0, focal * sine])
-                band = _clip_rect(line, w, h, 1.0)
-                if band is None:
-                    continue
-                bx0, by0, bx1, by1 = _poly_roi(band, w, h)
-                if bx0 >= bx1 or by0 >= by1:
-                    continue
-                target = buf.scratch4
+        margin = 2.0 * np.hypot(a, b)  # two pixels, in units of the line's value
+        # near[i]: the half-plane nearer than level i's far_m (the farthest: all the ground).
+        near = [
+            (a, b, c - focal * altitude / np.hypot(altitude, level.far_m))
+            for level in self._ground[:-1]
+        ] + [(a, b, c)]
+        for i in reversed(range(len(self._ground))):
+            band = _clip(ground_poly, near[i]) if i < len(near) - 1 else ground_poly
+            if i > 0 and band:  # not nearer than the next level, give or take the margin
+                la, lb, lc = near[i - 1]
+                band = _clip(band, (-la, -lb, margin - lc))
+            if not band:
+                continue
+            bx0, by0, bx1, by1 = _poly_roi(band, w, h, grow=1, within=(x0, y0, x1, y1))
+            if bx0 >= bx1 or by0 >= by1:
+                continue
+            farthest = i == len(self._ground) - 1
+            target = buf.texture4 if farthest else buf.scratch4
+            level = self._ground[i]
             to_texel = self._plane_homography(homography, position, altitude, level)
             cv2.warpPerspective(
                 level.texture,
@@ -522,18 +584,17 @@ class Renderer:
                 borderMode=level.border,
                 borderValue=level.mean,
             )
-            if index:
+            if not farthest:
                 mask = buf.alpha[by0:by1, bx0:bx1]
                 mask[...] = 0
-                cv2.fillConvexPoly(
-                    mask, np.round((band - (bx0, by0)) * 16).astype(np.int32), 255, cv2.LINE_8, 4
-                )
+                _fill(mask, _clip(ground_poly, near[i]), bx0, by0, 255, cv2.LINE_8)
                 cv2.copyTo(target[by0:by1, bx0:bx1], mask, buf.texture4[by0:by1, bx0:bx1])
+        roi = (slice(y0, y1), slice(x0, x1))
         texture4 = buf.texture4[roi]
         frame, texture, weight = buf.frame[roi], buf.texture3[roi], buf.weight3[roi]
         cv2.cvtColor(texture4, cv2.COLOR_RGBA2RGB, dst=texture)
         cv2.subtract(frame, texture, dst=texture)  # S − G ≥ 0: the haze can only lighten
-        if sky_poly is not None:  # the warp's rows above the horizon are not ground
+        if sky_poly:  # the warp's rows above the horizon are not ground
             _fill(texture, sky_poly, x0, y0)
         cv2.cvtColor(buf.transmittance[roi], cv2.COLOR_GRAY2RGB, dst=weight)
         cv2.multiply(texture, weight, dst=texture, scale=1 / 255)
@@ -554,7 +615,7 @@ class Renderer:
             flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
             borderMode=cv2.BORDER_CONSTANT,
         )
-        if ground_poly is not None:
+        if ground_poly:
             _fill(alpha, ground_poly, x0, y0)
         transmittance = buf.transmittance[roi]
         cv2.multiply(alpha, transmittance, dst=weight, scale=1 / 255)  # αT
@@ -571,74 +632,78 @@ class Renderer:
         """The solar disc (0.53°, drawn at least 1.5 px across so it survives the blur)."""
         if self._sun[2] > -0.005:
             return  # at or below the horizon: hidden by the ground
-        x, y, z = rotation.T @ self._sun
+        x, y, z = (rotation.T @ self._sun).tolist()
         if x <= 0.0:
             return
         w, h = self._size
         f = self.camera.focal_px
-        centre = np.array([f * y / x + w / 2 - 0.5, f * z / x + h / 2 - 0.5])
+        cx, cy = f * y / x + w / 2 - 0.5, f * z / x + h / 2 - 0.5
         radius = max(f * np.tan(np.radians(0.265)), 1.5)
-        if np.all(centre > -radius - 1) and centre[0] < w + radius and centre[1] < h + radius:
-            cv2.circle(
-                frame,
-                tuple(int(c) for c in np.round(centre * 16)),
-                round(radius * 16),
-                (255, 255, 250),
-                -1,
-                cv2.LINE_AA,
-                4,
-            )
+        if -radius - 1 < cx < w + radius and -radius - 1 < cy < h + radius:
+            centre = (round(cx * 16), round(cy * 16))
+            cv2.circle(frame, centre, round(radius * 16), (255, 255, 250), -1, cv2.LINE_AA, 4)
 
-    def _draw_intruders(self, frame: np.ndarray, scene: Scene) -> GroundTruth:
-        """Ray-cast, shade and composite every intruder; return the frame's ground truth."""
+    def _draw_intruders(self, frame, scene: Scene, coverage, mask) -> GroundTruth:
+        """Ray-cast, shade and composite every intruder; return the frame's ground truth, whose
+        ``coverage`` and ``mask`` are the given zeroed (H, W) arrays, filled in here."""
         w, h = self._size
-        f = self.camera.focal_px
         position, rotation = scene.camera_position, scene.camera_to_world
-        coverage = np.zeros((h, w), np.float32)
-        areas, per_intruder = [], []
-        for intruder in scene.intruders:
-            relative = rotation.T @ (intruder.position - position)
-            areas.append(rays.footprint(intruder.shape, relative, f, w, h))
-        for intruder, area in zip(scene.intruders, areas, strict=True):
+        views = [
+            rays.ShapeView(
+                intruder.shape,
+                intruder.position,
+                intruder.body_to_world,
+                position,
+                rotation,
+                self.camera.focal_px,
+                self._sun,
+            )
+            for intruder in scene.intruders
+        ]
+        areas = [rays.footprint(view, w, h) for view in views]
+        per_intruder = []
+        for intruder, view, area in zip(scene.intruders, views, areas, strict=True):
             own = None
             if area is not None:
                 u, v = rays.sample_grid(area, w, h)
-                args = (position, rotation, f, u, v, self._sun)
-                hits = rays.trace(intruder.shape, intruder.position, intruder.body_to_world, *args)
-                for other, other_area in zip(scene.intruders, areas, strict=True):
-                    if (
-                        other is not intruder
-                        and other_area is not None
-                        and area.overlaps(other_area)
-                    ):
-                        front = rays.trace(other.shape, other.position, other.body_to_world, *args)
-                        hits.t = np.where(front.t < hits.t, np.inf, hits.t)
-                own = self._composite(frame, intruder, area, hits, position)
+                t, primitive = view.depth(u, v)
+                for other, other_area in zip(views, areas, strict=True):
+                    if other is not view and other_area is not None and area.overlaps(other_area):
+                        t = np.where(other.depth(u, v)[0] < t, np.inf, t)
+                hits = np.flatnonzero(np.isfinite(t))
+                cosines, hit = view.shade(u, v, t, primitive, hits)
+                rows, cols = np.divmod(hits, len(u))
+                pixel = area.pixel_index(rows, cols)
+                own = self._composite(frame, intruder, view, area, pixel, cosines, hit, position)
                 coverage[area.row0 : area.row1, area.col0 : area.col1] += own
             per_intruder.append(_truth(own, area, intruder, position, w, h))
-        np.minimum(coverage, 1.0, out=coverage)
-        return _frame_truth(coverage, per_intruder, areas, w, h)
+        if len(scene.intruders) > 1:  # coverages of different intruders may overlap
+            for area in filter(None, areas):
+                crop = coverage[area.row0 : area.row1, area.col0 : area.col1]
+                np.minimum(crop, 1.0, out=crop)
+        return _frame_truth(coverage, mask, per_intruder, areas, w, h)
 
-    def _composite(self, frame, intruder, area, hits, camera_position) -> np.ndarray:
-        """Shade the hits, haze them by range and blend them into the frame; return coverage."""
-        hit = np.isfinite(hits.t)
-        albedo = np.array([p.albedo for p in intruder.shape])[hits.primitive]
-        sky_share = 0.5 * (1.0 - hits.cos_down)  # hemispheric sky light: lit from above
-        light = (
-            np.maximum(hits.cos_sun, 0.0)[..., None] * self._sun_light
-            + (0.3 + 0.7 * sky_share)[..., None] * self._sky_light
-        )
-        radiance = np.where(hit[..., None], albedo * light, 0.0)
-        coverage = rays.pixel_means(hit.astype(np.float32), area)
-        mean = rays.pixel_means(radiance, area)
+    def _composite(self, frame, intruder, view, area, pixel, cosines, hit, camera_position):
+        """Shade the hit samples (at footprint pixels ``pixel``), haze them by range and blend
+        the pixel means into the frame; return the coverage of the footprint's pixels."""
+        sun = np.maximum(cosines[:, 0], 0.0)
+        sky = 0.3 + 0.35 * (1.0 - cosines[:, 1])  # hemispheric sky light: lit from above
+        light = sun[:, None] * self._sun_light + sky[:, None] * self._sky_light
+        radiance = view.albedo[hit] * light
+        shape = (area.row1 - area.row0, area.col1 - area.col0)
+        count = shape[0] * shape[1]
+        samples = area.samples**2
+        coverage = (np.bincount(pixel, minlength=count) / samples).reshape(shape)
+        channel = (pixel[:, None] * 3 + np.arange(3)).ravel()
+        total = np.bincount(channel, radiance.ravel(), minlength=3 * count).reshape(*shape, 3)
         with np.errstate(invalid="ignore", divide="ignore"):
-            colour = (mean / coverage[..., None] * self.config.exposure) ** GAMMA * 255.0
+            colour = (total / (coverage[..., None] * samples) * self.config.exposure) ** GAMMA
         distance = np.linalg.norm(intruder.position - camera_position)
         weight = (coverage * np.exp(-self._beta * distance))[..., None]
         roi = frame[area.row0 : area.row1, area.col0 : area.col1]
-        blended = roi * (1.0 - weight) + np.nan_to_num(np.minimum(colour, 255.0)) * weight
+        blended = roi * (1.0 - weight) + np.nan_to_num(np.minimum(colour * 255.0, 255.0)) * weight
         roi[...] = np.round(blended).astype(np.uint8)
-        return coverage
+        return coverage.astype(np.float32)
 
     def _sensor(self, buf: _Buffers, scene: Scene, offset: np.ndarray, out: np.ndarray) -> None:
         """Optics then sensor: blur (optical, motion) acts on light, noise on the read-out."""
@@ -700,82 +765,102 @@ def _shift(x0: int, y0: int) -> np.ndarray:
     return np.array([[1.0, 0.0, x0], [0.0, 1.0, y0], [0.0, 0.0, 1.0]])
 
 
-def _clip_rect(line: np.ndarray, w: int, h: int, side: float) -> np.ndarray | None:
-    """The image rectangle (pixel-centre coordinates, one pixel of margin) clipped to the
-    half-plane ``side · line·(x, y, 1) ≥ 0`` (Sutherland–Hodgman), or None if empty."""
-    corners = np.array([[-1.5, -1.5], [w + 0.5, -1.5], [w + 0.5, h + 0.5], [-1.5, h + 0.5]])
-    values = side * (corners @ line[:2] + line[2])
+Polygon = list[tuple[float, float]]
+
+
+def _clip(poly: Polygon, line: tuple[float, float, float]) -> Polygon:
+    """The convex polygon clipped to the half-plane ``line·(x, y, 1) ≥ 0`` (Sutherland–Hodgman),
+    or an empty list. Plain Python: a handful of points is faster without NumPy."""
+    a, b, c = line
+    values = [a * x + b * y + c for x, y in poly]
     points = []
-    for i in range(4):
-        j = (i + 1) % 4
-        if values[i] >= 0.0:
-            points.append(corners[i])
-        if (values[i] >= 0.0) != (values[j] >= 0.0):
-            t = values[i] / (values[i] - values[j])
-            points.append(corners[i] + t * (corners[j] - corners[i]))
-    return np.array(points) if len(points) >= 3 else None
+    for i, ((x0, y0), v0) in enumerate(zip(poly, values, strict=True)):
+        (x1, y1), v1 = poly[i - len(poly) + 1], values[i - len(poly) + 1]
+        if v0 >= 0.0:
+            points.append((x0, y0))
+        if (v0 >= 0.0) != (v1 >= 0.0):
+            t = v0 / (v0 - v1)
+            points.append((x0 + t * (x1 - x0), y0 + t * (y1 - y0)))
+    return points if len(points) >= 3 else []
 
 
-def _poly_roi(poly: np.ndarray, w: int, h: int) -> tuple[int, int, int, int]:
-    x0, y0 = np.floor(poly.min(axis=0) + 0.5).astype(int)
-    x1, y1 = np.ceil(poly.max(axis=0) + 0.5).astype(int)
-    return max(x0, 0), max(y0, 0), min(x1, w), min(y1, h)
+def _poly_roi(
+    poly: Polygon, w: int, h: int, grow: int = 0, within: tuple[int, int, int, int] | None = None
+) -> tuple[int, int, int, int]:
+    """Pixel box (x0, y0, x1, y1) of the pixels a polygon touches, grown by ``grow`` pixels
+    and clipped to the image (or to the box ``within``)."""
+    xs, ys = [x for x, _ in poly], [y for _, y in poly]
+    lx, ly, hx, hy = within or (0, 0, w, h)
+    return (
+        max(math.floor(min(xs) + 0.5) - grow, lx),
+        max(math.floor(min(ys) + 0.5) - grow, ly),
+        min(math.ceil(max(xs) + 0.5) + grow, hx),
+        min(math.ceil(max(ys) + 0.5) + grow, hy),
+    )
 
 
-def _fill(image: np.ndarray, poly: np.ndarray, x0: int, y0: int) -> None:
-    """Zero the polygon (anti-aliased edge) in an image that starts at pixel (x0, y0)."""
-    points = np.round((poly - (x0, y0)) * 16).astype(np.int32)
-    cv2.fillConvexPoly(image, points, (0, 0, 0), cv2.LINE_AA, 4)
+def _fill(
+    image: np.ndarray, poly: Polygon, x0: int, y0: int, value: int = 0, line=cv2.LINE_AA
+) -> None:
+    """Fill the polygon (by default: zero it, anti-aliased edge) in an image that starts at
+    pixel (x0, y0)."""
+    points = np.array([(round((x - x0) * 16), round((y - y0) * 16)) for x, y in poly], np.int32)
+    cv2.fillConvexPoly(image, points, (value,) * 3, line, 4)
 
 
 def _truth(
     coverage, area, intruder: IntruderPose, camera_position, w: int, h: int
 ) -> IntruderTruth:
     relative = intruder.position - camera_position
-    stats = _coverage_stats(coverage, area, w, h)
+    stats = _coverage_stats(coverage, (area.row0, area.col0) if area else (0, 0), w, h)
     return IntruderTruth(
         **stats, range_m=float(np.linalg.norm(relative)), above_horizon=bool(relative[2] < 0.0)
     )
 
 
-def _coverage_stats(coverage, area, w: int, h: int) -> dict[str, Any]:
-    """pixels, area, bbox, centroid and visibility of a coverage crop at ``area``."""
+def _coverage_stats(coverage, origin: tuple[int, int], w: int, h: int) -> dict[str, Any]:
+    """pixels, area, bbox, centroid and visibility of a coverage crop whose top-left pixel is
+    ``origin = (row, col)``."""
     if coverage is None or not coverage.any():
         return dict(pixels=0, area_px=0.0, bbox=None, centre_uv=np.full(2, np.nan), visible=False)
+    row0, col0 = origin
     rows, cols = np.nonzero(coverage)
     total = float(coverage.sum(dtype=np.float64))
-    u = (cols + area.col0 + 0.5 - w / 2) @ coverage[rows, cols] / total
-    v = (rows + area.row0 + 0.5 - h / 2) @ coverage[rows, cols] / total
+    u = (cols + col0 + 0.5 - w / 2) @ coverage[rows, cols] / total
+    v = (rows + row0 + 0.5 - h / 2) @ coverage[rows, cols] / total
     pixels = max(int(np.count_nonzero(coverage >= 0.5)), 1)
     bbox = (
-        area.col0 + int(cols.min()),
-        area.row0 + int(rows.min()),
-        area.col0 + int(cols.max()) + 1,
-        area.row0 + int(rows.max()) + 1,
+        col0 + int(cols.min()),
+        row0 + int(rows.min()),
+        col0 + int(cols.max()) + 1,
+        row0 + int(rows.max()) + 1,
     )
     return dict(pixels=pixels, area_px=total, bbox=bbox, centre_uv=np.array([u, v]), visible=True)
 
 
-def _frame_truth(coverage, per_intruder, areas, w: int, h: int) -> GroundTruth:
-    """Union truth: the coverage of all intruders, and range/horizon of the nearest one."""
-    mask = coverage >= 0.5
+def _frame_truth(coverage, mask, per_intruder, areas, w: int, h: int) -> GroundTruth:
+    """Union truth: the coverage of all intruders, and range/horizon of the nearest one.
+    Coverage is zero outside the footprints, so the mask is thresholded inside them only."""
+    shown = [a for a in areas if a is not None]
+    for area in shown:
+        crop = (slice(area.row0, area.row1), slice(area.col0, area.col1))
+        np.greater_equal(coverage[crop], 0.5, out=mask[crop])
     for truth, area in zip(per_intruder, areas, strict=True):
         if truth.visible and area is not None:  # the peak pixel of a sub-threshold target
             crop = coverage[area.row0 : area.row1, area.col0 : area.col1]
             if not (crop >= 0.5).any():
                 r, c = np.unravel_index(np.argmax(crop), crop.shape)
                 mask[area.row0 + r, area.col0 + c] = True
-    shown = [a for a in areas if a is not None]
-    union = rays.Footprint(
-        min((a.row0 for a in shown), default=0),
-        max((a.row1 for a in shown), default=0),
-        min((a.col0 for a in shown), default=0),
-        max((a.col1 for a in shown), default=0),
-        1,
-    )
-    crop = coverage[union.row0 : union.row1, union.col0 : union.col1]
-    stats = _coverage_stats(crop, union, w, h)
-    stats["pixels"] = int(np.count_nonzero(mask))
+    if len(per_intruder) == 1:  # the union is the one intruder
+        stats = {k: getattr(per_intruder[0], k) for k in ("pixels", "area_px", "bbox", "visible")}
+        stats["centre_uv"] = per_intruder[0].centre_uv
+    else:
+        row0 = min((a.row0 for a in shown), default=0)
+        col0 = min((a.col0 for a in shown), default=0)
+        row1 = max((a.row1 for a in shown), default=0)
+        col1 = max((a.col1 for a in shown), default=0)
+        stats = _coverage_stats(coverage[row0:row1, col0:col1], (row0, col0), w, h)
+        stats["pixels"] = int(np.count_nonzero(mask[row0:row1, col0:col1]))
     visible = [t for t in per_intruder if t.visible] or per_intruder
     nearest = min(visible, key=lambda t: t.range_m, default=None)
     return GroundTruth(
