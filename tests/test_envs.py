@@ -36,6 +36,14 @@ def test_same_seed_gives_identical_frames_and_episodes():
     first = rollout(3)
     np.testing.assert_array_equal(first, rollout(3))
     assert not np.array_equal(first, rollout(4))
+    # A seeded reset replays exactly in the same env too, whatever flew before.
+    env = AvoidVisionEnv()
+    env.reset(seed=5)
+    env.step(np.array([1.0, 1.0], np.float32))
+    again = [env.reset(seed=3)[0]] + [
+        env.step(np.array([0.3, 0.5], np.float32))[0] for _ in range(5)
+    ]
+    np.testing.assert_array_equal(first, np.stack(again))
 
 
 def test_unequipped_head_on_collision_ends_in_nmac_with_the_penalty():

@@ -79,6 +79,12 @@ class EnvConfig(StrictModel):
     max_heading_change_deg: float = Field(90.0, gt=0, le=180, description="Δψ_max")
     backend: Literal["kinematic", "jsbsim"] = "kinematic"
     suite: str | None = Field(None, description="named suite or suite file; None: random draws")
+    scenery_seed: int = Field(
+        0,
+        ge=0,
+        description="seed of the rendered world: terrain and "
+        "clouds (an episode's seed draws the encounter and sensor noise)",
+    )
     terminate_on_nmac: bool = Field(
         True,
         description="end the episode at an NMAC; False flies "
@@ -278,6 +284,10 @@ class AvoidEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
+        # Each episode's sensor noise comes from the episode's own random stream.
+        self._noise_seed = int(self.np_random.integers(1 << 62))
+        if self._renderer is not None:
+            self._renderer.reseed(self._noise_seed)
         options = options or {}
         spec = options.get("spec")
         if spec is None:
@@ -315,10 +325,12 @@ class AvoidEnv(gym.Env):
 
     @property
     def renderer(self) -> Renderer:
+        """Made on first use, with the scenery seed; its noise stream follows the episodes'."""
         if self._renderer is None:
             self._renderer = Renderer(
-                self.task.camera, self.config.render, seed=int(self.np_random.integers(1 << 31))
+                self.task.camera, self.config.render, self.config.scenery_seed
             )
+            self._renderer.reseed(self._noise_seed)
         return self._renderer
 
     def render(self):
@@ -342,11 +354,6 @@ class AvoidVisionEnv(AvoidEnv):
         camera = self.config.camera
         self.observation_space = spaces.Box(0, 255, (camera.height, camera.width, 3), np.uint8)
         self._frame: tuple[np.ndarray, Any] | None = None
-
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
-        if seed is not None:
-            self._renderer = None  # a seeded reset also reseeds the renderer's textures and noise
-        return super().reset(seed=seed, options=options)
 
     def _observe(self, state_observation: np.ndarray) -> np.ndarray:
         self._frame = self.renderer.render(self.task.world.scenes()[0])
