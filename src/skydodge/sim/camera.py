@@ -44,6 +44,7 @@ class PinholeCamera:
         self.height = self.config.height
         self.focal_px = focal_length_px(self.width, self.config.hfov)
         self._mount = self.config.mount_rotation
+        self._mount_is_identity = bool(np.array_equal(self._mount, np.eye(3)))
 
     def pose(
         self, ownship_position: np.ndarray, body_to_world: np.ndarray
@@ -54,7 +55,10 @@ class PinholeCamera:
         irrelevant at the ranges that matter).
         """
         position = np.asarray(ownship_position, dtype=float)
-        return position.copy(), np.asarray(body_to_world, dtype=float) @ self._mount
+        rotation = np.asarray(body_to_world, dtype=float)
+        if self._mount_is_identity:  # the usual forward mount: skip N 3×3 products
+            return position.copy(), rotation.copy()
+        return position.copy(), rotation @ self._mount
 
     def project(
         self, points_world: np.ndarray, camera_position: np.ndarray, camera_to_world: np.ndarray
