@@ -23,7 +23,7 @@ class Flight:
     spec: EncounterSpec
     frames: list[np.ndarray] = field(default_factory=list)
     infos: list[dict[str, Any]] = field(default_factory=list)
-    render_seconds: float = 0.0
+    wall_seconds: float = 0.0  # flying, rendering and drawing the overlays
 
     def summary(self) -> dict[str, Any]:
         """What happened, in the units a reader expects."""
@@ -44,7 +44,7 @@ class Flight:
             "first_visible_range_m": detected[0]["range_m"] if detected else None,
             "frames": len(self.frames),
             "duration_s": last["time_s"],
-            "render_fps": len(self.frames) / self.render_seconds if self.render_seconds else None,
+            "frames_per_s": len(self.frames) / self.wall_seconds if self.wall_seconds else None,
         }
 
 
@@ -73,6 +73,6 @@ def fly(
             flight.frames.append(env.render())
             done = terminated or truncated
             bar.advance(task)
-        flight.render_seconds = time.perf_counter() - start
+        flight.wall_seconds = time.perf_counter() - start
     env.close()
     return flight
