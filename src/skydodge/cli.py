@@ -16,6 +16,7 @@ from rich.table import Table
 
 from skydodge.config import atomic_write_text, load_toml
 from skydodge.errors import SkydodgeError
+from skydodge.perception.saliency.cli import data_app, detector_app
 
 app = typer.Typer(
     no_args_is_help=True,
@@ -26,6 +27,8 @@ sim_app = typer.Typer(no_args_is_help=True, help="Encounter suites and rendered 
 bench_app = typer.Typer(no_args_is_help=True, help="Performance measurements.")
 app.add_typer(sim_app, name="sim")
 app.add_typer(bench_app, name="bench")
+app.add_typer(data_app, name="data")
+app.add_typer(detector_app, name="detector")
 console = Console()
 
 ConfigOption = Annotated[

@@ -1,0 +1,171 @@
+"""``skydodge data`` (render datasets) and ``skydodge detector`` (evaluate, predict).
+
+Heavy imports (the simulator, OpenCV, pysodmetrics, matplotlib) happen inside the commands, so
+that ``skydodge --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.progress import track
+from rich.table import Table
+
+from skydodge.config import atomic_write_bytes, atomic_write_text
+from skydodge.perception import PerceptionError
+
+data_app = typer.Typer(no_args_is_help=True, help="Saliency datasets: render them from encounters.")
+detector_app = typer.Typer(no_args_is_help=True, help="Obstacle detectors: evaluate and run them.")
+console = Console()
+
+MethodOption = Annotated[
+    list[str],
+    typer.Option("--method", help="cnn, u2netp, sr, fg, ft or tophat (repeat to compare)."),
+]
+WeightsOption = Annotated[
+    Path | None, typer.Option(help="Weights of a learned detector (cnn, u2netp).")
+]
+
+
+@data_app.command("generate")
+def data_generate(
+    out: Annotated[
+        Path, typer.Option(help="Dataset folder to create (Image/, Mask/, meta.jsonl).")
+    ],
+    count: Annotated[int, typer.Option(min=1, help="Number of frames.")] = 1000,
+    seed: Annotated[int, typer.Option(min=0, help="The same seed, the same dataset.")] = 0,
+    preset: Annotated[
+        list[str] | None,
+        typer.Option(
+            help="Lighting presets to draw from (repeat; default all): clear, hazy, "
+            "overcast, low_sun, dusk."
+        ),
+    ] = None,
+    looks: Annotated[
+        int, typer.Option(min=1, help="Renderers (preset, weather, sensor), each ~1 s to build.")
+    ] = 12,
+    empty_fraction: Annotated[
+        float, typer.Option(min=0.0, max=1.0, help="Share of frames without an obstacle.")
+    ] = 0.15,
+) -> None:
+    """Render random encounter frames with exact masks into the salient-object layout."""
+    from skydodge.perception.saliency.data import generate_dataset
+
+    generate_dataset(out, count, seed, preset, looks, empty_fraction, progress=True)
+    console.print(f"wrote {count} frames to {out}")
+
+
+@detector_app.command("eval")
+def detector_eval(
+    data: Annotated[Path, typer.Option(help="Dataset folder (Image/ and Mask/, any SOD layout).")],
+    method: MethodOption,
+    json_out: Annotated[Path, typer.Option("--json", help="Write the results here.")],
+    weights: WeightsOption = None,
+    plot: Annotated[
+        Path | None, typer.Option(help="Precision–recall and F-measure curves (.png).")
+    ] = None,
+    limit: Annotated[int | None, typer.Option(min=1, help="Only the first N frames.")] = None,
+) -> None:
+    """Score detectors on a dataset: SOD metrics and detection metrics, overall and by size.
+
+    The JSON holds one object per method (a list of them for several methods).
+    """
+    from skydodge.perception.saliency import make_method
+    from skydodge.perception.saliency.data import SaliencyDataset
+    from skydodge.perception.saliency.metrics import SaliencyEvaluator
+
+    dataset = SaliencyDataset(data)
+    detectors = [make_method(name, weights) for name in method]
+    frames = range(min(limit or len(dataset), len(dataset)))
+    evaluators = [SaliencyEvaluator() for _ in detectors]
+    for index in track(frames, description=f"evaluating on {data}", transient=True):
+        sample = dataset[index]
+        for detector, evaluator in zip(detectors, evaluators, strict=True):
+            evaluator.step(detector.predict(sample.image), sample.mask)
+    results = [e.results(d.name) for d, e in zip(detectors, evaluators, strict=True)]
+    payload = results[0] if len(results) == 1 else results
+    atomic_write_text(json_out, json.dumps(payload, indent=1))
+    print_results(results, f"{data} ({len(frames)} frames)")
+    if plot:
+        plot_curves(results, plot)
+        console.print(f"wrote {plot}")
+    console.print(f"wrote {json_out}")
+
+
+@detector_app.command("predict")
+def detector_predict(
+    input: Annotated[Path, typer.Option("--input", help="An image file or a folder of images.")],
+    out: Annotated[Path, typer.Option(help="Folder for the saliency maps (8-bit PNG, same stem).")],
+    method: Annotated[str, typer.Option(help="cnn, u2netp, sr, fg, ft or tophat.")] = "tophat",
+    weights: WeightsOption = None,
+) -> None:
+    """Run a detector on your own images (any size, RGB or greyscale)."""
+    import numpy as np
+
+    from skydodge.perception.saliency import make_method
+    from skydodge.perception.saliency.data import IMAGE_SUFFIXES, read_image, write_png
+
+    detector = make_method(method, weights)
+    if input.is_dir():
+        paths = sorted(p for p in input.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+    elif input.is_file():
+        paths = [input]
+    else:
+        raise PerceptionError(f"input not found: {input}")
+    if not paths:
+        raise PerceptionError(f"no images ({', '.join(IMAGE_SUFFIXES)}) in {input}")
+    for path in track(paths, description=f"{method} saliency", transient=True):
+        saliency = detector.predict(read_image(path))
+        write_png(out / f"{path.stem}.png", np.round(saliency * 255).astype(np.uint8))
+    console.print(f"wrote {len(paths)} saliency maps to {out}")
+
+
+def print_results(results: list[dict], title: str) -> None:
+    """One table per method: the metrics down, overall and each size band across."""
+    keys = ["maxF", "meanF", "adpF", "MAE", "Sm", "Em"]
+    keys += ["Pd", "FA_per_image", "centroid_err_px", "O_rel_err"]
+    for result in results:
+        groups = {"all": result, **result["by_size"]}
+        table = Table(title=f"{result['method']} on {title}")
+        table.add_column("metric")
+        for name, group in groups.items():
+            table.add_column(f"{name} ({group['frames']})", justify="right")
+        for key in keys:
+            cells = [_cell(group.get(key)) for group in groups.values()]
+            table.add_row(key, *cells)
+        console.print(table)
+
+
+def _cell(value: float | None) -> str:
+    return "–" if value is None else f"{value:.3f}"
+
+
+def plot_curves(results: list[dict], path: Path) -> None:
+    """Precision–recall curves and F-measure against threshold, every method on one figure."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figure, (pr, fm) = plt.subplots(1, 2, figsize=(10, 4.2))
+    for result in results:
+        curves = result["curves"]
+        pr.plot(curves["recall"], curves["precision"], label=result["method"])
+        thresholds = [i / 255 for i in range(len(curves["F"]))]
+        best = f" (max {result['maxF']:.3f})" if result["maxF"] is not None else ""
+        fm.plot(thresholds, curves["F"], label=result["method"] + best)
+    pr.set(xlabel="recall", ylabel="precision", xlim=(0, 1), ylim=(0, 1), title="precision–recall")
+    fm.set(xlabel="threshold", ylabel="F (β² = 0.3)", xlim=(0, 1), ylim=(0, 1), title="F-measure")
+    for axes in (pr, fm):
+        axes.grid(alpha=0.3)
+        axes.legend()
+    figure.tight_layout()
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=120)
+    plt.close(figure)
+    atomic_write_bytes(path, buffer.getvalue())

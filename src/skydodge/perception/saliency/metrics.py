@@ -1,0 +1,258 @@
+"""How good a saliency map is: the salient-object metrics, and whether it finds the obstacle.
+
+Standard metrics, computed by ``pysodmetrics`` on maps in [0, 1] as the detector gives them (no
+per-image stretching here: a detector that is sure of nothing should be scored as such):
+max-F, mean-F (the maximum and mean over the 256 thresholds of the dataset-averaged F curve)
+and adaptive F (threshold twice the map's mean), all with β² = 0.3; MAE; S-measure; E-measure
+(``Em`` is the mean over thresholds). They need an object, so they are averaged over the
+frames that have one; an object touching the right or bottom edge gets a finite S-measure
+(:class:`_Smeasure`).
+
+Detection metrics judge what the rest of the pipeline will use — one blob, its centroid and its
+pixel count ``O`` — from the map alone:
+
+1. *Blobs.* The map is thresholded at ``max(0.5, min(2·mean, 1))``: twice the mean is the
+   adaptive threshold of the SOD literature, and the floor of 0.5 keeps a faint background
+   response (a map of empty sky, or of a target a few pixels big, has a mean near zero) from
+   turning into blobs. The 8-connected components above it are the blobs.
+2. *The chosen blob* is the strongest: highest peak, then largest saliency mass. Its centroid
+   is saliency-weighted; its ``O`` is its pixel count.
+3. *Pd*: the chosen blob's centroid lies in the ground-truth box grown by 3 px on every side.
+   *False alarms*: every blob whose centroid lies outside that box (in a frame without an
+   obstacle: every blob), per image. *Centroid error* (px) and *relative error of O*
+   (``|O − O_true| / O_true``) are averaged over the detected frames.
+
+Ground truth comes from the mask alone (its pixel count, bounding box and centroid), so real and
+simulated datasets are scored alike. Frames without an obstacle count toward false alarms only.
+Results are also split by the target's size ``O_true``: under 10 px, 10 to 100 px, over 100 px,
+and ``none`` (no obstacle: frames and false alarms only).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import cv2
+import numpy as np
+from py_sod_metrics import (
+    MAE,
+    Emeasure,
+    FmeasureHandler,
+    FmeasureV2,
+    PrecisionHandler,
+    RecallHandler,
+    Smeasure,
+)
+
+from skydodge.perception import PerceptionError
+
+BETA2 = 0.3
+GROW_PX = 3
+THRESHOLD_FLOOR = 0.5
+SIZE_BANDS = ("<10", "10-100", ">100")  # O < 10, 10 ≤ O ≤ 100, O > 100 (pixels)
+
+
+@dataclass(frozen=True)
+class Blob:
+    """A connected region of the thresholded map. ``x, y``: saliency-weighted centroid in
+    pixels (x right, y down, from the top-left corner of the image, pixel centres at i + ½)."""
+
+    x: float
+    y: float
+    pixels: int
+    peak: float
+    mass: float
+
+
+@dataclass(frozen=True)
+class Truth:
+    """The obstacle of a mask: pixel count, box ``(x0, y0, x1, y1)`` as ``mask[y0:y1, x0:x1]``,
+    centroid in the same coordinates as :class:`Blob`."""
+
+    pixels: int
+    box: tuple[int, int, int, int]
+    x: float
+    y: float
+
+    @classmethod
+    def of(cls, mask: np.ndarray) -> Truth | None:
+        rows, cols = np.nonzero(mask)
+        if not len(rows):
+            return None
+        box = (int(cols.min()), int(rows.min()), int(cols.max()) + 1, int(rows.max()) + 1)
+        return cls(len(rows), box, float(cols.mean()) + 0.5, float(rows.mean()) + 0.5)
+
+    def contains(self, x: float, y: float, grow: float = GROW_PX) -> bool:
+        x0, y0, x1, y1 = self.box
+        return x0 - grow <= x <= x1 + grow and y0 - grow <= y <= y1 + grow
+
+    @property
+    def band(self) -> str:
+        """Its entry of :data:`SIZE_BANDS`."""
+        return "<10" if self.pixels < 10 else "10-100" if self.pixels <= 100 else ">100"
+
+
+def detection_threshold(saliency: np.ndarray) -> float:
+    """The blob threshold (module doc, step 1)."""
+    return max(THRESHOLD_FLOOR, min(2.0 * float(saliency.mean()), 1.0))
+
+
+def find_blobs(saliency: np.ndarray, threshold: float | None = None) -> list[Blob]:
+    """The blobs of a map (module doc), strongest first."""
+    threshold = detection_threshold(saliency) if threshold is None else threshold
+    binary = (saliency >= threshold).astype(np.uint8)
+    count, labels = cv2.connectedComponents(binary, connectivity=8)
+    if count <= 1:
+        return []
+    inside = labels > 0
+    label = labels[inside] - 1
+    values = saliency[inside].astype(np.float64)
+    rows, cols = np.nonzero(inside)
+    mass = np.bincount(label, values, count - 1)
+    weight = np.maximum(mass, np.finfo(float).tiny)
+    x = np.bincount(label, values * (cols + 0.5), count - 1) / weight
+    y = np.bincount(label, values * (rows + 0.5), count - 1) / weight
+    pixels = np.bincount(label, minlength=count - 1)
+    peak = np.zeros(count - 1)
+    np.maximum.at(peak, label, values)
+    order = np.lexsort((-mass, -peak))
+    return [
+        Blob(float(x[i]), float(y[i]), int(pixels[i]), float(peak[i]), float(mass[i]))
+        for i in order
+    ]
+
+
+@dataclass(frozen=True)
+class FrameScore:
+    """What the detection metrics record of one frame (``band`` is ``none`` without obstacle)."""
+
+    band: str
+    detected: bool
+    false_alarms: int
+    centroid_err_px: float | None
+    o_rel_err: float | None
+
+
+def score_frame(saliency: np.ndarray, mask: np.ndarray) -> FrameScore:
+    """Detection metrics of one map against its mask (module doc, steps 1–3)."""
+    blobs = find_blobs(saliency)
+    truth = Truth.of(mask)
+    if truth is None:
+        return FrameScore("none", False, len(blobs), None, None)
+    false_alarms = sum(not truth.contains(b.x, b.y) for b in blobs)
+    if not blobs or not truth.contains(blobs[0].x, blobs[0].y):
+        return FrameScore(truth.band, False, false_alarms, None, None)
+    best = blobs[0]
+    error = math.hypot(best.x - truth.x, best.y - truth.y)
+    return FrameScore(
+        truth.band, True, false_alarms, error, abs(best.pixels - truth.pixels) / truth.pixels
+    )
+
+
+class _Smeasure(Smeasure):
+    """pysodmetrics' S-measure, except that an empty quadrant (the object's centroid on the
+    right or bottom edge of the image) adds nothing, as its zero weight says, instead of NaN."""
+
+    def ssim(self, pred: np.ndarray, gt: np.ndarray) -> float:
+        return super().ssim(pred, gt) if pred.size else 0.0
+
+
+@dataclass
+class _Standard:
+    """pysodmetrics accumulators for one group of frames."""
+
+    fmeasure: FmeasureV2 = field(
+        default_factory=lambda: FmeasureV2(
+            {
+                "f": FmeasureHandler(with_dynamic=True, with_adaptive=True, beta=BETA2),
+                "p": PrecisionHandler(with_dynamic=True, with_adaptive=False),
+                "r": RecallHandler(with_dynamic=True, with_adaptive=False),
+            }
+        )
+    )
+    mae: MAE = field(default_factory=MAE)
+    sm: Smeasure = field(default_factory=_Smeasure)
+    em: Emeasure = field(default_factory=Emeasure)
+    frames: int = 0
+
+    def step(self, saliency: np.ndarray, mask: np.ndarray) -> None:
+        for metric in (self.fmeasure, self.mae, self.sm, self.em):
+            metric.step(saliency, mask, normalize=False)
+        self.frames += 1
+
+    def results(self) -> dict[str, Any]:
+        if not self.frames:
+            return dict.fromkeys(("maxF", "meanF", "adpF", "MAE", "Sm", "Em"))
+        fm = self.fmeasure.get_results()
+        curve = fm["f"]["dynamic"]
+        return {
+            "maxF": float(curve.max()),
+            "meanF": float(curve.mean()),
+            "adpF": float(fm["f"]["adaptive"]),
+            "MAE": float(self.mae.get_results()["mae"]),
+            "Sm": float(self.sm.get_results()["sm"]),
+            "Em": float(self.em.get_results()["em"]["curve"].mean()),
+        }
+
+    def curves(self) -> dict[str, list[float]]:
+        """Precision, recall and F per threshold 0, 1/255 … 1 (pysodmetrics stores them from
+        the highest threshold down)."""
+        fm = self.fmeasure.get_results() if self.frames else {}
+        return {
+            name: [float(v) for v in fm[key]["dynamic"][::-1]] if fm else []
+            for name, key in (("precision", "p"), ("recall", "r"), ("F", "f"))
+        }
+
+
+class SaliencyEvaluator:
+    """Accumulates maps and masks, frame by frame; :meth:`results` gives every metric."""
+
+    def __init__(self) -> None:
+        self._standard = {"all": _Standard()} | {name: _Standard() for name in SIZE_BANDS}
+        self.scores: list[FrameScore] = []
+
+    def step(self, saliency: np.ndarray, mask: np.ndarray) -> FrameScore:
+        """Score one saliency map (H, W) in [0, 1] against its boolean mask (H, W)."""
+        saliency = np.asarray(saliency)
+        if saliency.shape != mask.shape:
+            raise PerceptionError(
+                f"saliency map {saliency.shape} and mask {mask.shape} differ in size"
+            )
+        if saliency.dtype not in (np.float32, np.float64):
+            raise PerceptionError(f"saliency maps must be float32 or float64, got {saliency.dtype}")
+        saliency = np.clip(saliency, 0.0, 1.0)
+        score = score_frame(saliency, mask)
+        if score.band != "none":
+            for group in ("all", score.band):
+                self._standard[group].step(saliency, mask.astype(bool))
+        self.scores.append(score)
+        return score
+
+    def results(self, method: str) -> dict[str, Any]:
+        """The JSON-ready results: every metric overall, then ``by_size``, then the curves."""
+        overall = {"method": method, **self._group("all", self.scores)}
+        by_size = {"none": self._group("none", [s for s in self.scores if s.band == "none"])}
+        for name in SIZE_BANDS:
+            by_size[name] = self._group(name, [s for s in self.scores if s.band == name])
+        return {**overall, "by_size": by_size, "curves": self._standard["all"].curves()}
+
+    def _group(self, name: str, scores: list[FrameScore]) -> dict[str, Any]:
+        with_obstacle = [s for s in scores if s.band != "none"]
+        detected = [s for s in with_obstacle if s.detected]
+        standard = self._standard[name].results() if name in self._standard else {}
+        return {
+            "frames": len(scores),
+            "obstacle_frames": len(with_obstacle),
+            **standard,
+            "Pd": _mean([s.detected for s in with_obstacle]),
+            "FA_per_image": _mean([s.false_alarms for s in scores]),
+            "centroid_err_px": _mean([s.centroid_err_px for s in detected]),
+            "O_rel_err": _mean([s.o_rel_err for s in detected]),
+        }
+
+
+def _mean(values: list) -> float | None:
+    """The mean, or None (null in JSON) for no values."""
+    return float(np.mean(values)) if values else None
