@@ -195,16 +195,45 @@ def test_renderers_with_the_same_seed_share_their_textures():
     assert first._noise_up is second._noise_up
 
 
-def test_large_target_cast_per_primitive_box_matches_the_stacked_cast(renderer, monkeypatch):
+def test_casting_each_primitive_in_its_own_box_matches_casting_the_whole_window(
+    renderer, monkeypatch
+):
     from skydodge.sim import render_intruders
     from skydodge.sim.intruders import multirotor_shape
 
     pose = IntruderPose(
         np.array([1.5, 0.1, -ALTITUDE]), body_to_world(0, 0, 0.3), multirotor_shape()
     )
-    _, split = renderer.render(scene([pose]))
-    monkeypatch.setattr(render_intruders, "SPLIT_SAMPLES", 10**12)
-    _, stacked = renderer.render(scene([pose]))
-    assert split.pixels > 1000, split.pixels
-    assert np.array_equal(split.mask, stacked.mask)
-    np.testing.assert_allclose(split.coverage, stacked.coverage, atol=1e-6)
+    _, boxed = renderer.render(scene([pose]))
+    monkeypatch.setattr(render_intruders, "sample_boxes", lambda bounds, s, window, w, h: window)
+    _, whole = renderer.render(scene([pose]))
+    assert boxed.pixels > 1000, boxed.pixels
+    assert np.array_equal(boxed.mask, whole.mask)
+    np.testing.assert_allclose(boxed.coverage, whole.coverage, atol=1e-6)
+
+
+def test_batched_casts_match_casting_each_frame_alone():
+    """Intruders of a batch are cast together; a frame's truth must not depend on its batch
+    (nor on several intruders, one occluding another, sharing a frame)."""
+    from skydodge.sim.intruders import fixed_wing_shape
+
+    scenes = varied_scenes(9, seed=7)
+    pair = scene(
+        [
+            IntruderPose(np.array([60.0, 0.5, -ALTITUDE]), np.eye(3), fixed_wing_shape()),
+            IntruderPose(np.array([30.0, 0.0, -ALTITUDE]), np.eye(3), fixed_wing_shape()),
+        ]
+    )
+    scenes.insert(4, pair)
+    config = RenderConfig(noise_std=0.0)
+    images, truths = Renderer(CAMERA, config, seed=2).render_batch(scenes)
+    single = Renderer(CAMERA, config, seed=2)
+    assert truths[4].intruders[0].visible and truths[4].intruders[1].visible
+    assert truths[4].intruders[0].area_px < 0.8 * truths[4].intruders[1].area_px  # occluded
+    for scene_, image, truth in zip(scenes, images, truths, strict=True):
+        alone, alone_truth = single.render(scene_)
+        assert np.array_equal(image, alone)
+        assert np.array_equal(truth.coverage, alone_truth.coverage)
+        for a, b in zip(truth.intruders, alone_truth.intruders, strict=True):
+            assert (a.pixels, a.bbox, a.visible) == (b.pixels, b.bbox, b.visible)
+            assert a.area_px == pytest.approx(b.area_px, rel=1e-12)

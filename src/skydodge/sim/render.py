@@ -18,23 +18,29 @@ Everything behind the intruders is a function of the ray direction and two horiz
    box of its side of the horizon only. The ground uses area-averaged mip levels, each warped
    over its own band of distance only (the band edges are straight lines in the image).
    Texture size matters more than pixel count: a warp that minifies a large texture misses
-   the cache on every pixel, so the far bands use small, coarse levels. The horizon itself is
-   a half-plane edge, drawn as an anti-aliased polygon, so it is sharp and exact for any roll
-   and pitch.
+   the cache on every pixel, so the far bands use small, coarse levels. What is soft anyway,
+   the clouds and the far, hazed ground band, is warped at half resolution and upsampled
+   bilinearly (a quarter of the pixels, and of the cache misses). The horizon itself is a
+   half-plane edge, drawn as an anti-aliased polygon at full resolution, so it is sharp and
+   exact for any roll and pitch.
 3. *Compositing in uint8* with OpenCV's saturating arithmetic into preallocated buffers:
    ground ``L = S − (S − G)·T`` (airlight S, texture G, transmittance T; the ground albedo is
    darker than the haze), clouds ``L = S·(1 − αT) + c(α)·αT``.
 4. *Intruders* are ray-cast exactly, only inside the projected bounding boxes of their
    primitives, supersampled (see :mod:`skydodge.sim.render_intruders`), shaded Lambertian +
-   hemispheric sky light, hazed by their range, and composited with their coverage.
+   hemispheric sky light, hazed by their range, and composited with their coverage. Most are
+   a few pixels, where the cost is the number of NumPy calls, so all the intruders of a batch
+   are cast, shaded and measured (ground truth) together, with one set of calls.
 5. *Sensor*: optical Gaussian blur, optional motion blur from the camera's angular rate, and
    Gaussian noise taken from a pre-generated buffer at a random offset. Exposure is folded into
    every colour and texture once, at construction.
 
-The lit textures and the noise buffer (~100 MB together) are cached by seed and lighting, so a
+The lit textures and the noise buffer (~35 MB together) are cached by seed and lighting, so a
 second renderer with the same seed (an environment's seeded reset) is made in a millisecond.
-``render_batch`` deals frames to two threads; the per-frame work is almost all OpenCV calls,
-which release the GIL (how much that gains depends on the machine's cores).
+``render_batch`` deals frames to two threads; each casts its frames' intruders together, and
+the rest of the per-frame work is almost all OpenCV calls, which release the GIL (how much
+that gains depends on the machine's cores). Per-frame Python is kept to plain floats: NumPy
+scalars in the polygon and homography arithmetic cost more than some of the OpenCV calls.
 
 The cloud layer is a plane at ``cloud_altitude_m`` rather than a dome at infinity: a real
 stratocumulus deck foreshortens toward the horizon and drifts past with parallax, which a
@@ -82,7 +88,7 @@ RGB = tuple[float, float, float]
 # it is coarse (48 m texels, 5 MB padded), which is what keeps its warp in the cache.
 GROUND_LEVELS = ((0, 450.0), (2, 3_000.0), (5, 25_000.0))
 CLOUD_REACH_M = 25_000.0
-CLOUD_LEVEL = 1  # cloud mip: 20 m texels, two per cell of the finest noise octave
+CLOUD_LEVEL = 2  # cloud mip: 40 m texels (one per cell of the finest noise octave), soft
 COARSE = 8  # the smooth terms are evaluated every COARSE pixels
 GAMMA = 1.0 / 2.2
 VISIBILITY_CONTRAST = 3.912  # −ln(0.02): meteorological visibility is where contrast falls to 2 %
@@ -252,6 +258,22 @@ class GroundTruth:
 
 
 @dataclass(frozen=True)
+class _Cast:
+    """One intruder's footprint ``[row0:row1, col0:col1]``, its coverage there (float32) and
+    mask (as in :class:`GroundTruth`, of this intruder alone), and its composite: the frame
+    becomes ``frame·keep + add`` (coverage-weighted, hazed colour)."""
+
+    row0: int
+    row1: int
+    col0: int
+    col1: int
+    coverage: np.ndarray
+    mask: np.ndarray
+    keep: np.ndarray
+    add: np.ndarray
+
+
+@dataclass(frozen=True)
 class _TextureLevel:
     """One tileable texture, periodically padded by ``pad`` texels on every side so that the
     ground within ``reach`` of the camera maps inside the array: OpenCV's warp is five times
@@ -297,7 +319,7 @@ def _textures(seed: int) -> tuple[np.ndarray, np.ndarray]:
 
 @functools.lru_cache(maxsize=2)
 def _ground_levels(seed: int, gain: RGB, texel_m: float) -> tuple[_TextureLevel, ...]:
-    """The lit, padded ground mip levels (~45 MB), cached so that renderers with the same seed
+    """The lit, padded ground mip levels (~30 MB), cached so that renderers with the same seed
     and lighting (an environment resets with a fresh renderer) share them."""
     lit = np.clip(_textures(seed)[0] * np.float32(gain), 0, 255).astype(np.uint8)
     levels = tuple(_TextureLevel.mip(lit, texel_m, level, reach) for level, reach in GROUND_LEVELS)
@@ -308,7 +330,7 @@ def _ground_levels(seed: int, gain: RGB, texel_m: float) -> tuple[_TextureLevel,
 
 @functools.lru_cache(maxsize=2)
 def _cloud_level(seed: int, cover: float, texel_m: float) -> _TextureLevel:
-    """Cloud opacity α (uint8, padded, ~40 MB) from density and cover, cached like the ground."""
+    """Cloud opacity α (uint8, padded, ~2 MB) from density and cover, cached like the ground."""
     density = _textures(seed)[1]
     size = CLOUD_TEXELS >> CLOUD_LEVEL
     density = cv2.resize(density, (size, size), interpolation=cv2.INTER_AREA)
@@ -342,6 +364,8 @@ class _Buffers:
         self.weight3, self.texture4 = image(), image(4)
         self.scratch4 = image(4)
         self.transmittance, self.alpha, self.weight, self.light = (image(1) for _ in range(4))
+        half = ((height + 1) // 2, (width + 1) // 2)
+        self.half_alpha, self.half4 = np.zeros(half, np.uint8), np.zeros((*half, 4), np.uint8)
 
 
 class Renderer:
@@ -436,7 +460,8 @@ class Renderer:
         for scene in scenes:
             _check_scene(scene)
         offsets = self._rng.integers(0, (h, w), size=(n, 2))  # drawn in order: deterministic
-        # One lazily zeroed block for the whole batch: only the pages under targets are touched.
+        # One zeroed block for the whole batch (fresh pages would fault in, one by one, under
+        # every target, which costs more than clearing them in one go).
         coverage, mask = np.zeros((n, h, w), np.float32), np.zeros((n, h, w), bool)
         truths: list[GroundTruth | None] = [None] * n
         workers = self._workers if n >= 8 else 1
@@ -446,10 +471,12 @@ class Renderer:
             positions = np.array([scenes[i].camera_position for i in frames], np.float64)
             rotations = np.array([scenes[i].camera_to_world for i in frames], np.float64)
             sky, transmittance = self._smooth_terms(positions, rotations)
+            casts = self._cast_intruders([scenes[i] for i in frames])
             buffers = self._buffers[worker]
             for k, i in enumerate(frames):
                 truths[i] = self._render_one(
                     scenes[i],
+                    casts[k],
                     sky[k],
                     transmittance[k],
                     offsets[i],
@@ -497,7 +524,7 @@ class Renderer:
         return sky8, trans8
 
     def _render_one(
-        self, scene, sky, transmittance, offset, buf: _Buffers, out, coverage, mask
+        self, scene, casts, sky, transmittance, offset, buf: _Buffers, out, coverage, mask
     ) -> GroundTruth:
         w, h = self._size
         frame = buf.frame
@@ -517,7 +544,7 @@ class Renderer:
         if sky_poly and self._clouds and -position[2] < self.config.cloud_altitude_m:
             self._draw_clouds(buf, position, homography, sky_poly, ground_poly, scene.time)
 
-        truth = self._draw_intruders(frame, scene, coverage, mask)
+        truth = self._draw_intruders(frame, casts, coverage, mask, w, h)
         self._sensor(buf, scene, offset, out)
         return truth
 
@@ -528,18 +555,12 @@ class Renderer:
         tile, so texel coordinates stay within the array (OpenCV's fast path)."""
         scale = level.texel_m
         tile = level.tile_texels * scale
-        north, east = position[0] - drift[0], position[1] - drift[1]
-        east0 = east - east % tile - level.pad * scale
-        north0 = north - north % tile - level.pad * scale
-        # texel ∝ ((east − east0)·d_z + depth·d_e, (north − north0)·d_z + depth·d_n, d_z)
-        d_n, d_e, d_z = homography
-        return np.stack(
-            [
-                ((east - east0) * d_z + depth * d_e) / scale,
-                ((north - north0) * d_z + depth * d_n) / scale,
-                d_z,
-            ]
-        )
+        north, east = float(position[0] - drift[0]), float(position[1] - drift[1])
+        east = east % tile + level.pad * scale  # the camera's offset from the array's corner
+        north = north % tile + level.pad * scale
+        # texel ∝ (east·d_z + depth·d_e, north·d_z + depth·d_n, d_z), homography rows d_n, d_e, d_z
+        rows = np.array([[0.0, depth, east], [depth, 0.0, north], [0.0, 0.0, scale]]) / scale
+        return rows @ homography
 
     def _draw_ground(self, buf, position, homography, ground_poly, sky_poly) -> None:
         """Warp each ground mip level over its own band of distance, then haze the result.
@@ -552,17 +573,18 @@ class Renderer:
         """
         w, h = self._size
         x0, y0, x1, y1 = _poly_roi(ground_poly, w, h)
-        altitude = -position[2]
+        altitude = float(-position[2])
         a, b, c = homography[2].tolist()
-        focal = self.camera.focal_px
-        margin = 2.0 * np.hypot(a, b)  # two pixels, in units of the line's value
+        focal = float(self.camera.focal_px)
+        margin = 2.0 * math.hypot(a, b)  # two pixels, in units of the line's value
         # near[i]: the half-plane nearer than level i's far_m (the farthest: all the ground).
         near = [
-            (a, b, c - focal * altitude / np.hypot(altitude, level.far_m))
+            (a, b, c - focal * altitude / math.hypot(altitude, level.far_m))
             for level in self._ground[:-1]
         ] + [(a, b, c)]
         for i in reversed(range(len(self._ground))):
-            band = _clip(ground_poly, near[i]) if i < len(near) - 1 else ground_poly
+            nearer = _clip(ground_poly, near[i]) if i < len(near) - 1 else ground_poly
+            band = nearer
             if i > 0 and band:  # not nearer than the next level, give or take the margin
                 la, lb, lc = near[i - 1]
                 band = _clip(band, (-la, -lb, margin - lc))
@@ -572,23 +594,26 @@ class Renderer:
             if bx0 >= bx1 or by0 >= by1:
                 continue
             farthest = i == len(self._ground) - 1
-            target = buf.texture4 if farthest else buf.scratch4
             level = self._ground[i]
             to_texel = self._plane_homography(homography, position, altitude, level)
+            if farthest:  # hazed and coarse: half resolution
+                box = (bx0, by0, bx1, by1)
+                _warp_half(level, to_texel, box, buf.texture4, buf.half4)
+                continue
+            crop = (slice(by0, by1), slice(bx0, bx1))
             cv2.warpPerspective(
                 level.texture,
                 to_texel @ _shift(bx0, by0),
                 (bx1 - bx0, by1 - by0),
-                dst=target[by0:by1, bx0:bx1],
+                dst=buf.scratch4[crop],
                 flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
                 borderMode=level.border,
                 borderValue=level.mean,
             )
-            if not farthest:
-                mask = buf.alpha[by0:by1, bx0:bx1]
-                mask[...] = 0
-                _fill(mask, _clip(ground_poly, near[i]), bx0, by0, 255, cv2.LINE_8)
-                cv2.copyTo(target[by0:by1, bx0:bx1], mask, buf.texture4[by0:by1, bx0:bx1])
+            mask = buf.alpha[crop]
+            mask[...] = 0
+            _fill(mask, nearer, bx0, by0, 255, cv2.LINE_8)
+            cv2.copyTo(buf.scratch4[crop], mask, buf.texture4[crop])
         roi = (slice(y0, y1), slice(x0, x1))
         texture4 = buf.texture4[roi]
         frame, texture, weight = buf.frame[roi], buf.texture3[roi], buf.weight3[roi]
@@ -601,20 +626,15 @@ class Renderer:
         cv2.subtract(frame, texture, dst=frame)
 
     def _draw_clouds(self, buf, position, homography, sky_poly, ground_poly, time) -> None:
+        """Composite the cloud layer over the sky: ``L = S·(1 − αT) + c(α)·αT``."""
         x0, y0, x1, y1 = _poly_roi(sky_poly, *self._size)
         wind = np.asarray(self.config.cloud_wind_mps) * time
         depth = -position[2] - self.config.cloud_altitude_m
         to_texel = self._plane_homography(homography, position, depth, self._cloud, wind)
         roi = (slice(y0, y1), slice(x0, x1))
         alpha, weight, light = buf.alpha[roi], buf.weight[roi], buf.light[roi]
-        cv2.warpPerspective(
-            self._cloud.texture,
-            to_texel @ _shift(x0, y0),
-            (x1 - x0, y1 - y0),
-            dst=alpha,
-            flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
-            borderMode=cv2.BORDER_CONSTANT,
-        )
+        # Clouds are soft: half resolution. The horizon is cut sharp below, at full resolution.
+        _warp_half(self._cloud, to_texel, (x0, y0, x1, y1), buf.alpha, buf.half_alpha)
         if ground_poly:
             _fill(alpha, ground_poly, x0, y0)
         transmittance = buf.transmittance[roi]
@@ -643,67 +663,136 @@ class Renderer:
             centre = (round(cx * 16), round(cy * 16))
             cv2.circle(frame, centre, round(radius * 16), (255, 255, 250), -1, cv2.LINE_AA, 4)
 
-    def _draw_intruders(self, frame, scene: Scene, coverage, mask) -> GroundTruth:
-        """Ray-cast, shade and composite every intruder; return the frame's ground truth, whose
-        ``coverage`` and ``mask`` are the given zeroed (H, W) arrays, filled in here."""
+    def _cast_intruders(
+        self, scenes: list[Scene]
+    ) -> list[list[tuple[_Cast | None, IntruderTruth]]]:
+        """Ray-cast, shade and haze every intruder of the batch at once (NumPy calls per
+        batch, not per intruder: most targets are a few pixels, so the calls are the cost);
+        return, per scene and intruder, how to composite it (None: out of view) and its truth."""
         w, h = self._size
-        position, rotation = scene.camera_position, scene.camera_to_world
-        views = [
-            rays.ShapeView(
-                intruder.shape,
-                intruder.position,
-                intruder.body_to_world,
-                position,
-                rotation,
-                self.camera.focal_px,
-                self._sun,
-            )
-            for intruder in scene.intruders
+        items = [
+            (n, s.camera_position, s.camera_to_world, i.position, i.body_to_world, i.shape)
+            for n, s in enumerate(scenes)
+            for i in s.intruders
         ]
-        areas = [rays.footprint(view, w, h) for view in views]
-        per_intruder = []
-        for intruder, view, area in zip(scene.intruders, views, areas, strict=True):
-            own = None
-            if area is not None:
-                u, v = rays.sample_grid(area, w, h)
-                t, primitive = view.depth(u, v)
-                for other, other_area in zip(views, areas, strict=True):
-                    if other is not view and other_area is not None and area.overlaps(other_area):
-                        t = np.where(other.depth(u, v)[0] < t, np.inf, t)
-                hits = np.flatnonzero(np.isfinite(t))
-                cosines, hit = view.shade(u, v, t, primitive, hits)
-                rows, cols = np.divmod(hits, len(u))
-                pixel = area.pixel_index(rows, cols)
-                own = self._composite(frame, intruder, view, area, pixel, cosines, hit, position)
-                coverage[area.row0 : area.row1, area.col0 : area.col1] += own
-            per_intruder.append(_truth(own, area, intruder, position, w, h))
-        if len(scene.intruders) > 1:  # coverages of different intruders may overlap
-            for area in filter(None, areas):
-                crop = coverage[area.row0 : area.row1, area.col0 : area.col1]
-                np.minimum(crop, 1.0, out=crop)
-        return _frame_truth(coverage, mask, per_intruder, areas, w, h)
+        if not items:
+            return [[] for _ in scenes]
+        hits = rays.cast(items, self.camera.focal_px, self._sun, w, h)
+        sizes = np.diff(hits.pixel_start)
+        count = len(sizes)
+        pixels = int(hits.pixel_start[-1])
+        samples = np.repeat(hits.samples**2, sizes)  # per footprint pixel
+        coverage = np.bincount(hits.pixel, minlength=pixels) / samples
 
-    def _composite(self, frame, intruder, view, area, pixel, cosines, hit, camera_position):
-        """Shade the hit samples (at footprint pixels ``pixel``), haze them by range and blend
-        the pixel means into the frame; return the coverage of the footprint's pixels."""
-        sun = np.maximum(cosines[:, 0], 0.0)
-        sky = 0.3 + 0.35 * (1.0 - cosines[:, 1])  # hemispheric sky light: lit from above
+        # Shading (Lambertian sun + hemispheric sky light, lit from above), pixel means, haze.
+        sun = np.maximum(hits.cosines[:, 0], 0.0)
+        sky = 0.3 + 0.35 * (1.0 - hits.cosines[:, 1])
         light = sun[:, None] * self._sun_light + sky[:, None] * self._sky_light
-        radiance = view.albedo[hit] * light
-        shape = (area.row1 - area.row0, area.col1 - area.col0)
-        count = shape[0] * shape[1]
-        samples = area.samples**2
-        coverage = (np.bincount(pixel, minlength=count) / samples).reshape(shape)
-        channel = (pixel[:, None] * 3 + np.arange(3)).ravel()
-        total = np.bincount(channel, radiance.ravel(), minlength=3 * count).reshape(*shape, 3)
+        radiance = hits.albedo * light
+        channel = (hits.pixel[:, None] * 3 + np.arange(3)).ravel()
+        total = np.bincount(channel, radiance.ravel(), minlength=3 * pixels).reshape(pixels, 3)
         with np.errstate(invalid="ignore", divide="ignore"):
-            colour = (total / (coverage[..., None] * samples) * self.config.exposure) ** GAMMA
-        distance = np.linalg.norm(intruder.position - camera_position)
-        weight = (coverage * np.exp(-self._beta * distance))[..., None]
-        roi = frame[area.row0 : area.row1, area.col0 : area.col1]
-        blended = roi * (1.0 - weight) + np.nan_to_num(np.minimum(colour * 255.0, 255.0)) * weight
-        roi[...] = np.round(blended).astype(np.uint8)
-        return coverage.astype(np.float32)
+            colour = (
+                total / (coverage[:, None] * samples[:, None]) * self.config.exposure
+            ) ** GAMMA
+        relative = np.array([item[3] - item[1] for item in items])
+        distance = np.linalg.norm(relative, axis=1)
+        weight = coverage * np.repeat(np.exp(-self._beta * distance), sizes)
+        keep = (1.0 - weight)[:, None]
+        add = np.nan_to_num(np.minimum(colour * 255.0, 255.0)) * weight[:, None]
+        coverage32 = coverage.astype(np.float32)
+
+        # Truth per intruder: area, pixels, bounding box and centroid of its coverage.
+        owner = np.repeat(np.arange(count), sizes)
+        local = np.arange(pixels) - np.repeat(hits.pixel_start[:-1], sizes)
+        width = hits.col1 - hits.col0
+        row, col = np.divmod(local, np.repeat(width, sizes))
+        row += np.repeat(hits.row0, sizes)
+        col += np.repeat(hits.col0, sizes)
+        weights = coverage32.astype(np.float64)
+        area = np.bincount(owner, weights, minlength=count)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            u = np.bincount(owner, (col + 0.5 - w / 2) * weights, minlength=count) / area
+            v = np.bincount(owner, (row + 0.5 - h / 2) * weights, minlength=count) / area
+        mask = coverage32 >= 0.5
+        full = np.bincount(owner, mask, minlength=count).astype(int)
+        bbox = np.zeros((4, count), np.int64)
+        nonempty = np.flatnonzero(sizes > 0)
+        if len(nonempty):
+            covered = coverage32 > 0.0
+            big = np.iinfo(np.int64).max
+            starts = hits.pixel_start[nonempty]
+            bbox[0, nonempty] = np.minimum.reduceat(np.where(covered, col, big), starts)
+            bbox[1, nonempty] = np.minimum.reduceat(np.where(covered, row, big), starts)
+            bbox[2, nonempty] = np.maximum.reduceat(np.where(covered, col, -1), starts) + 1
+            bbox[3, nonempty] = np.maximum.reduceat(np.where(covered, row, -1), starts) + 1
+            # A visible target too small to fill half a pixel marks its peak pixel (the first).
+            peak = np.repeat(np.maximum.reduceat(coverage32, starts), sizes[nonempty])
+            first = np.where(coverage32 == peak, np.arange(pixels), pixels)
+            first = np.minimum.reduceat(first, starts)
+            faint = (full[nonempty] == 0) & (area[nonempty] > 0.0)
+            mask[first[faint]] = True
+
+        out: list[list[tuple[_Cast | None, IntruderTruth]]] = [[] for _ in scenes]
+        for g, item in enumerate(items):
+            cast = None
+            if hits.shown[g]:
+                r0, r1, c0, c1 = (int(x[g]) for x in (hits.row0, hits.row1, hits.col0, hits.col1))
+                crop = slice(hits.pixel_start[g], hits.pixel_start[g + 1])
+                shape = (r1 - r0, c1 - c0)
+                cast = _Cast(
+                    r0,
+                    r1,
+                    c0,
+                    c1,
+                    coverage32[crop].reshape(shape),
+                    mask[crop].reshape(shape),
+                    keep[crop].reshape(*shape, 1),
+                    add[crop].reshape(*shape, 3),
+                )
+            visible = bool(area[g] > 0.0)
+            stats = dict(
+                pixels=max(int(full[g]), 1) if visible else 0,
+                area_px=float(area[g]) if visible else 0.0,
+                bbox=tuple(int(b) for b in bbox[:, g]) if visible else None,
+                centre_uv=np.array([u[g], v[g]]) if visible else np.full(2, np.nan),
+                visible=visible,
+            )
+            truth = IntruderTruth(
+                **stats, range_m=float(distance[g]), above_horizon=bool(relative[g, 2] < 0.0)
+            )
+            out[item[0]].append((cast, truth))
+        return out
+
+    @staticmethod
+    def _draw_intruders(frame, casts, coverage, mask, w: int, h: int) -> GroundTruth:
+        """Composite the frame's cast intruders; return its ground truth, whose ``coverage``
+        and ``mask`` are the given zeroed (H, W) arrays, filled in here."""
+        areas = [cast for cast, _ in casts]
+        for cast in filter(None, areas):
+            crop = (slice(cast.row0, cast.row1), slice(cast.col0, cast.col1))
+            roi = frame[crop]
+            roi[...] = np.round(roi * cast.keep + cast.add).astype(np.uint8)
+            coverage[crop] += cast.coverage
+        if len(casts) == 1:  # the common case: the frame's truth is the intruder's own
+            cast, truth = casts[0]
+            if cast is not None:
+                mask[cast.row0 : cast.row1, cast.col0 : cast.col1] = cast.mask
+            stats = {k: getattr(truth, k) for k in ("pixels", "area_px", "bbox", "visible")}
+            return GroundTruth(
+                coverage=coverage,
+                mask=mask,
+                **stats,
+                centre_uv=truth.centre_uv,
+                range_m=truth.range_m,
+                above_horizon=truth.above_horizon,
+                intruders=[truth],
+            )
+        if len(casts) > 1:  # coverages of different intruders may overlap
+            for cast in filter(None, areas):
+                crop = coverage[cast.row0 : cast.row1, cast.col0 : cast.col1]
+                np.minimum(crop, 1.0, out=crop)
+        return _frame_truth(coverage, mask, [truth for _, truth in casts], areas, w, h)
 
     def _sensor(self, buf: _Buffers, scene: Scene, offset: np.ndarray, out: np.ndarray) -> None:
         """Optics then sensor: blur (optical, motion) acts on light, noise on the read-out."""
@@ -765,6 +854,38 @@ def _shift(x0: int, y0: int) -> np.ndarray:
     return np.array([[1.0, 0.0, x0], [0.0, 1.0, y0], [0.0, 0.0, 1.0]])
 
 
+HALF = np.array([[2.0, 0.0, 0.5], [0.0, 2.0, 0.5], [0.0, 0.0, 1.0]])  # half-res pixel → pixel
+
+
+def _warp_half(
+    level: _TextureLevel,
+    to_texel: np.ndarray,
+    box: tuple[int, int, int, int],
+    dst: np.ndarray,
+    half: np.ndarray,
+) -> None:
+    """Warp a plane's texture over the pixel box (x0, y0, x1, y1) of ``dst`` at half
+    resolution (into the scratch image ``half``) and upsample it bilinearly: a quarter of the
+    warp's pixels, for what is soft or hazed anyway (clouds, the far ground), and a quarter of
+    its cache misses where the texture is minified. The box grows to even coordinates, so that
+    pixel (X, Y) at half resolution is pixel (2X + ½, 2Y + ½) here."""
+    height, width = dst.shape[:2]
+    x0, y0, x1, y1 = box
+    x0, y0, x1, y1 = x0 - x0 % 2, y0 - y0 % 2, min(x1 + x1 % 2, width), min(y1 + y1 % 2, height)
+    size = (-(-(x1 - x0) // 2), -(-(y1 - y0) // 2))
+    small = half[: size[1], : size[0]]
+    cv2.warpPerspective(
+        level.texture,
+        to_texel @ _shift(x0, y0) @ HALF,
+        size,
+        dst=small,
+        flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+        borderMode=level.border,
+        borderValue=level.mean,
+    )
+    cv2.resize(small, (x1 - x0, y1 - y0), dst=dst[y0:y1, x0:x1], interpolation=cv2.INTER_LINEAR)
+
+
 Polygon = list[tuple[float, float]]
 
 
@@ -772,15 +893,17 @@ def _clip(poly: Polygon, line: tuple[float, float, float]) -> Polygon:
     """The convex polygon clipped to the half-plane ``line·(x, y, 1) ≥ 0`` (Sutherland–Hodgman),
     or an empty list. Plain Python: a handful of points is faster without NumPy."""
     a, b, c = line
-    values = [a * x + b * y + c for x, y in poly]
     points = []
-    for i, ((x0, y0), v0) in enumerate(zip(poly, values, strict=True)):
-        (x1, y1), v1 = poly[i - len(poly) + 1], values[i - len(poly) + 1]
-        if v0 >= 0.0:
-            points.append((x0, y0))
+    x0, y0 = poly[-1]
+    v0 = a * x0 + b * y0 + c
+    for x1, y1 in poly:  # each edge (x0, y0) → (x1, y1)
+        v1 = a * x1 + b * y1 + c
         if (v0 >= 0.0) != (v1 >= 0.0):
             t = v0 / (v0 - v1)
             points.append((x0 + t * (x1 - x0), y0 + t * (y1 - y0)))
+        if v1 >= 0.0:
+            points.append((x1, y1))
+        x0, y0, v0 = x1, y1, v1
     return points if len(points) >= 3 else []
 
 
@@ -806,16 +929,6 @@ def _fill(
     pixel (x0, y0)."""
     points = np.array([(round((x - x0) * 16), round((y - y0) * 16)) for x, y in poly], np.int32)
     cv2.fillConvexPoly(image, points, (value,) * 3, line, 4)
-
-
-def _truth(
-    coverage, area, intruder: IntruderPose, camera_position, w: int, h: int
-) -> IntruderTruth:
-    relative = intruder.position - camera_position
-    stats = _coverage_stats(coverage, (area.row0, area.col0) if area else (0, 0), w, h)
-    return IntruderTruth(
-        **stats, range_m=float(np.linalg.norm(relative)), above_horizon=bool(relative[2] < 0.0)
-    )
 
 
 def _coverage_stats(coverage, origin: tuple[int, int], w: int, h: int) -> dict[str, Any]:
