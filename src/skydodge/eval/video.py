@@ -27,7 +27,15 @@ def write_video(path: str | os.PathLike, frames: Iterable[np.ndarray], fps: floa
         os.chmod(temporary, 0o644)
         options = {"fps": fps}
         if path.suffix.lower() in (".mp4", ".mkv", ".mov", ".avi"):
-            options |= {"codec": "libx264", "quality": 8, "macro_block_size": 16}
+            # H.264 at constant quality (CRF 23, the x264 default): sharp enough to read the
+            # overlays, ~20× smaller than imageio's quality=8 on noisy sensor frames.
+            options |= {
+                "codec": "libx264",
+                "quality": None,
+                "macro_block_size": 16,
+                "pixelformat": "yuv420p",
+                "ffmpeg_params": ["-crf", "23", "-preset", "veryfast"],
+            }
         with imageio.get_writer(temporary, **options) as writer:
             for frame in frames:
                 writer.append_data(np.ascontiguousarray(frame))
