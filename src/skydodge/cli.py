@@ -15,6 +15,7 @@ from rich.console import Console
 from rich.table import Table
 
 from skydodge.config import atomic_write_text, load_toml
+from skydodge.control.cli import demos_app, policy_app
 from skydodge.errors import SkydodgeError
 from skydodge.perception.saliency.cli import data_app, detector_app
 
@@ -27,6 +28,8 @@ sim_app = typer.Typer(no_args_is_help=True, help="Encounter suites and rendered 
 bench_app = typer.Typer(no_args_is_help=True, help="Performance measurements.")
 app.add_typer(sim_app, name="sim")
 app.add_typer(bench_app, name="bench")
+app.add_typer(policy_app, name="policy")
+app.add_typer(demos_app, name="demos")
 app.add_typer(data_app, name="data")
 app.add_typer(detector_app, name="detector")
 console = Console()

@@ -1,0 +1,42 @@
+"""Control: the policies that turn an observation into the action ``a = (ψ_ref, φ_ref)``.
+
+``rbf.py`` (Gaussian RBF networks), ``actor_critic.py`` (the RBF actor–critic learner),
+``pilots.py`` (the batched policy interface, and a scripted pilot that flies like a careful
+human), ``demos.py`` (the manual experiences it records, and their file format),
+``baselines.py`` (unequipped, the geometric rule, and one loader for every policy file),
+``sb3.py`` (Stable-Baselines3 SAC and PPO on the vector env), ``evaluate.py`` (a policy over an
+encounter suite), ``train.py`` and ``compare.py`` (training runs and learning curves) and
+``cli.py`` (``skydodge policy`` and ``skydodge demos``).
+
+What they share is here: the package's error type and the ``.npz`` files its artefacts use.
+"""
+
+import os
+import zipfile
+from io import BytesIO
+
+import numpy as np
+
+from skydodge.errors import SkydodgeError
+
+
+class ControlError(SkydodgeError, ValueError):
+    """A policy, demonstration or training run is invalid, missing or cannot be resumed."""
+
+
+def npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
+    """An uncompressed ``.npz`` in memory, for :func:`~skydodge.config.atomic_write_bytes`."""
+    buffer = BytesIO()
+    np.savez(buffer, **arrays)
+    return buffer.getvalue()
+
+
+def read_npz(path: str | os.PathLike) -> dict[str, np.ndarray]:
+    """All arrays of an ``.npz`` (no pickles); unreadable files raise ControlError naming them."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            return {name: data[name] for name in data.files}
+    except FileNotFoundError:
+        raise ControlError(f"file not found: {path}") from None
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as reason:
+        raise ControlError(f"cannot read {path} as .npz: {reason}") from None

@@ -1,0 +1,117 @@
+"""Pilots that fly from what a pilot sees: the policy interface and a scripted careful human.
+
+Every policy in skydodge is batched: :meth:`Policy.reset` starts ``num`` episodes and
+:meth:`Policy.act` maps their observations ``(num, 9)`` (the ``Avoid-v0`` state observation) to
+actions ``(num, 2)`` in ``[−1, 1]²``. Pilots keep per-episode memory (what they have seen, what
+they decided); learned policies are memoryless and ignore ``reset``.
+
+The scripted pilot
+    flies like a careful human looking at the camera image. It sees only the image — where the
+    obstacle is (``ū``) and whether it is in view, never its range — and sees it late: each
+    episode draws a reaction delay (0.5–1 s by default) and the pilot acts on the observation
+    of that long ago. When it sees the obstacle it commits to turning away from the obstacle's
+    side of the image (obstacle right of centre → turn left; dead ahead → turn right, as the
+    rules of the air have it), to a heading offset and with a bank it draws per episode, and
+    holds that turn until the obstacle has left the image and stayed out for ``hold_s``; then it
+    returns to the mission heading (``a₀ = 0``). Its hands shake a little: Gaussian noise on
+    both action axes every frame.
+
+    The hold matters: a 54° turn puts the obstacle out of the 60° image long before it has
+    passed, and a pilot who turns back after 2 s meets it again (40% NMAC on the validation
+    suite, against 1% with the 20 s default); a pilot who cannot see the range has to wait.
+
+    With no delay, no noise and fixed choices it is the *geometric rule* (``baselines.py``).
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+from pydantic import Field, model_validator
+
+from skydodge.config import StrictModel
+from skydodge.envs.avoid import STATE_FEATURES
+
+U, VISIBLE = STATE_FEATURES.index("u"), STATE_FEATURES.index("visible")
+CRUISE, AVOID, HOLD, RETURN = range(4)
+
+
+class Policy(Protocol):
+    """Anything that flies a batch of encounters (module docstring)."""
+
+    def reset(self, num: int) -> None: ...
+
+    def act(self, observation: np.ndarray) -> np.ndarray: ...
+
+
+class PilotConfig(StrictModel):
+    """How the scripted pilot flies; ranges are drawn uniformly, once per episode."""
+
+    reaction_s: tuple[float, float] = Field((0.5, 1.0), description="reaction delay, s")
+    turn: tuple[float, float] = Field(
+        (0.5, 0.7), description="|a₀| of the avoidance turn (× 90° heading offset)"
+    )
+    bank: tuple[float, float] = Field((0.6, 1.0), description="a₁ while avoiding (bank limit)")
+    noise: float = Field(0.05, ge=0, description="σ of the per-frame noise on both axes")
+    hold_s: float = Field(20.0, ge=0, description="turn held after the obstacle left the image, s")
+    deadband: float = Field(0.02, ge=0, le=1, description="|ū| below which it turns right")
+    frame_rate_hz: float = Field(10.0, gt=0)
+
+    @model_validator(mode="after")
+    def _ranges(self) -> PilotConfig:
+        for name in ("reaction_s", "turn", "bank"):
+            low, high = getattr(self, name)
+            if low > high:
+                raise ValueError(f"{name}: lower bound {low} exceeds upper bound {high}")
+        if self.reaction_s[0] < 0 or not -1 <= self.bank[0] <= self.bank[1] <= 1:
+            raise ValueError("reaction_s must be ≥ 0 and bank within [-1, 1]")
+        if not 0 <= self.turn[0] <= self.turn[1] <= 1:
+            raise ValueError("turn must be within [0, 1]")
+        return self
+
+    @property
+    def max_delay_frames(self) -> int:
+        return round(self.reaction_s[1] * self.frame_rate_hz)
+
+
+class ScriptedPilot:
+    """The careful human of the module docstring, for a batch of episodes."""
+
+    def __init__(self, config: PilotConfig | None = None, seed: int = 0) -> None:
+        self.config = config or PilotConfig()
+        self.rng = np.random.default_rng(seed)
+        self.reset(1)
+
+    def reset(self, num: int) -> None:
+        cfg, rng = self.config, self.rng
+        self.delay = np.round(rng.uniform(*cfg.reaction_s, num) * cfg.frame_rate_hz).astype(int)
+        self.turn = rng.uniform(*cfg.turn, num)
+        self.bank = rng.uniform(*cfg.bank, num)
+        # What the pilot saw over the last frames, newest first; nothing before the start.
+        self.seen = np.zeros((cfg.max_delay_frames + 1, num, len(STATE_FEATURES)))
+        self.phase = np.full(num, CRUISE)
+        self.side = np.zeros(num)
+        self.out_of_view_s = np.zeros(num)
+
+    def act(self, observation: np.ndarray) -> np.ndarray:
+        self.seen = np.roll(self.seen, 1, axis=0)
+        self.seen[0] = observation
+        perceived = self.seen[self.delay, np.arange(len(self.delay))]
+        in_view = perceived[:, VISIBLE] > 0.5
+        # Seeing the obstacle (again) commits to turning away from its side of the image.
+        spotted = in_view & (self.phase != AVOID)
+        u = perceived[spotted, U]
+        self.side[spotted] = np.where(np.abs(u) < self.config.deadband, 1.0, -np.sign(u))
+        self.phase[in_view] = AVOID
+        left = ~in_view & (self.phase == AVOID)
+        self.phase[left], self.out_of_view_s[left] = HOLD, 0.0
+        holding = self.phase == HOLD
+        self.out_of_view_s[holding] += 1.0 / self.config.frame_rate_hz
+        self.phase[holding & (self.out_of_view_s > self.config.hold_s)] = RETURN
+
+        turning = (self.phase == AVOID) | (self.phase == HOLD)
+        action = np.column_stack([np.where(turning, self.side * self.turn, 0.0), self.bank])
+        if self.config.noise > 0:
+            action += self.config.noise * self.rng.standard_normal(action.shape)
+        return np.clip(action, -1.0, 1.0)

@@ -1,0 +1,128 @@
+import numpy as np
+import pytest
+
+from skydodge.control import ControlError
+from skydodge.control.actor_critic import (
+    ActorCriticConfig,
+    RBFActorCritic,
+    cacla_update,
+    discounted_returns,
+    td_lambda_update,
+)
+from skydodge.control.baselines import load_policy
+from skydodge.control.rbf import RBFConfig
+from skydodge.control.train import TrainConfig, train
+from skydodge.envs.avoid import STATE_FEATURES
+
+
+@pytest.mark.parametrize("trace_decay", [0.0, 0.8])
+def test_td_lambda_on_a_chain_converges_to_the_known_values(trace_decay):
+    """Five states in a row, always stepping right; reward 1 for leaving the last one.
+    With one-hot features the critic must learn V(s) = γ^(4 − s)."""
+    states, gamma, parallel = 5, 0.9, 3
+    weights, traces = np.zeros(states), np.zeros((parallel, states))
+    position = np.array([0, 2, 4])  # the parallel episodes start out of step
+    eye = np.eye(states)
+    for _ in range(3000):
+        terminated = position == states - 1
+        reward = terminated.astype(float)
+        following = np.where(terminated, 0, position + 1)  # the next episode's start
+        td_lambda_update(
+            weights,
+            traces,
+            eye[position],
+            reward,
+            weights[following],
+            terminated,
+            terminated,
+            gamma,
+            trace_decay,
+            lr=0.2,
+        )
+        position = following
+    np.testing.assert_allclose(weights, gamma ** (states - 1 - np.arange(states)), atol=1e-3)
+
+
+def test_cacla_moves_the_actor_toward_better_actions_only():
+    weights = np.zeros((2, 2))
+    phi = np.eye(2)
+    action = np.array([[1.0, -1.0], [0.5, 0.5]])
+    cacla_update(weights, phi, action, delta=np.array([1.0, -1.0]), lr=1.0)
+    np.testing.assert_allclose(weights, [[0.5, -0.5], [0.0, 0.0]])  # lr / N · (a − μ)
+
+
+def test_discounted_returns():
+    np.testing.assert_allclose(discounted_returns(np.array([1.0, 0.0, 2.0]), 0.5), [1.5, 1.0, 2.0])
+
+
+def small_agent(seed=0):
+    agent = RBFActorCritic(ActorCriticConfig(rbf=RBFConfig(centres=(4, 3, 3))))
+    rng = np.random.default_rng(seed)
+    agent.actor.weights = rng.normal(size=agent.actor.weights.shape)
+    agent.critic.weights = rng.normal(size=agent.critic.weights.shape)
+    return agent
+
+
+def test_a_saved_policy_acts_identically_after_loading(tmp_path):
+    agent = small_agent()
+    path = tmp_path / "policy.npz"
+    agent.save(path)
+    loaded = load_policy(str(path))
+    obs = np.random.default_rng(2).uniform(-1, 1, (50, len(STATE_FEATURES)))
+    np.testing.assert_array_equal(loaded.act(obs), agent.act(obs))
+    np.testing.assert_array_equal(loaded.value(obs), agent.value(obs))
+    assert loaded.config == agent.config
+    assert np.abs(agent.act(obs)).max() <= 1.0
+
+
+def test_a_file_that_is_not_a_policy_is_rejected_by_name(tmp_path):
+    path = tmp_path / "weights.npz"
+    np.savez(path, weights=np.zeros(3))
+    with pytest.raises(ControlError, match=r"weights\.npz"):
+        RBFActorCritic.load(path)
+    (tmp_path / "text.npz").write_text("not a zip")
+    with pytest.raises(ControlError, match=r"text\.npz"):
+        RBFActorCritic.load(tmp_path / "text.npz")
+
+
+def tiny_run(steps, **extra):
+    return TrainConfig(
+        steps=steps,
+        num_envs=8,
+        eval_every=400,
+        checkpoint_every=400,
+        eval_suite="smoke",
+        agent=ActorCriticConfig(rbf=RBFConfig(centres=(5, 3, 3))),
+        **extra,
+    )
+
+
+def test_a_resumed_run_continues_exactly_where_it_stopped(tmp_path):
+    whole = train(tiny_run(2400), tmp_path / "whole")
+    train(tiny_run(1200), tmp_path / "split")
+    split = train(tiny_run(2400), tmp_path / "split", resume=True)
+    a, b = RBFActorCritic.load(whole), RBFActorCritic.load(split)
+    np.testing.assert_array_equal(a.actor.weights, b.actor.weights)
+    np.testing.assert_array_equal(a.critic.weights, b.critic.weights)
+    for log in ("episodes.csv", "evals.csv"):
+        assert (tmp_path / "whole" / log).read_text() == (tmp_path / "split" / log).read_text()
+    evals = (tmp_path / "whole" / "evals.csv").read_text().splitlines()
+    assert [row.split(",")[0] for row in evals[1:]] == [
+        "0",
+        "400",
+        "800",
+        "1200",
+        "1600",
+        "2000",
+        "2400",
+    ]
+
+
+def test_resume_refuses_a_different_run_and_a_fresh_run_refuses_an_old_folder(tmp_path):
+    train(tiny_run(400), tmp_path)
+    with pytest.raises(ControlError, match="different run"):
+        train(tiny_run(800, seed=5), tmp_path, resume=True)
+    with pytest.raises(ControlError, match="--resume"):
+        train(tiny_run(800), tmp_path)
+    with pytest.raises(ControlError, match="nothing to resume"):
+        train(tiny_run(800), tmp_path / "empty", resume=True)
