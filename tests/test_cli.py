@@ -39,26 +39,25 @@ def test_sim_render_writes_a_video_of_the_encounter(tmp_path):
     assert "min_horizontal_m" in result.output
 
 
+def run_skydodge(*args: str) -> subprocess.CompletedProcess:
+    """The real command line, in a fresh process, as a user runs it."""
+    return subprocess.run(
+        [sys.executable, "-m", "skydodge.cli", *args], capture_output=True, text=True, check=False
+    )
+
+
 def test_config_file_errors_name_the_file_and_field(tmp_path):
     config = tmp_path / "env.toml"
     config.write_text("[camera]\nhfov_degrees = 50\n")
-    result = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "skydodge.cli",
-            "sim",
-            "render",
-            "--suite",
-            "smoke",
-            "--config",
-            str(config),
-            "--out",
-            str(tmp_path / "x.mp4"),
-        ],
-        capture_output=True,
-        text=True,
-        check=False,
+    result = run_skydodge(
+        "sim",
+        "render",
+        "--suite",
+        "smoke",
+        "--config",
+        str(config),
+        "--out",
+        str(tmp_path / "x.mp4"),
     )
     assert result.returncode == 2
     assert "env.toml" in result.stdout and "camera.hfov_degrees" in result.stdout
@@ -66,22 +65,7 @@ def test_config_file_errors_name_the_file_and_field(tmp_path):
 
 
 def test_unknown_suite_is_one_clear_line(tmp_path):
-    result = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "skydodge.cli",
-            "sim",
-            "render",
-            "--suite",
-            "nope",
-            "--out",
-            str(tmp_path / "x.mp4"),
-        ],
-        capture_output=True,
-        text=True,
-        check=False,
-    )
+    result = run_skydodge("sim", "render", "--suite", "nope", "--out", str(tmp_path / "x.mp4"))
     assert result.returncode == 2
     assert "unknown suite 'nope'" in result.stdout
     assert "Traceback" not in result.stdout + result.stderr
