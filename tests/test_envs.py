@@ -166,3 +166,18 @@ def test_threaded_shards_give_the_same_episodes_as_one():
     one, three = run(1), run(3)
     np.testing.assert_allclose(one[0], three[0], rtol=1e-6, atol=1e-7)
     np.testing.assert_allclose(one[1], three[1], rtol=1e-12, atol=1e-12)
+
+
+def test_a_pickled_vector_env_resumes_exactly():
+    import pickle
+
+    env = AvoidVectorEnv(2048, pool_size=16, threads=2)
+    env.reset(seed=4)
+    actions = np.zeros((2048, 2), np.float32)
+    for _ in range(20):
+        env.step(actions)
+    copy = pickle.loads(pickle.dumps(env))
+    for _ in range(40):
+        expected, got = env.step(actions), copy.step(actions)
+        np.testing.assert_array_equal(expected[0], got[0])
+        np.testing.assert_array_equal(expected[1], got[1])

@@ -200,17 +200,16 @@ def evaluate_into(
 # ------------------------------------------------------------------ RBF actor–critic
 def train_rbf(config: TrainConfig, out: Path, resume: bool, progress: bool) -> Path:
     suite = resolve_suite(config.eval_suite)
-    env = AvoidVectorEnv(config.num_envs, config.env)
     checkpoint = out / "checkpoint.pkl"
     if resume:
         state = read_checkpoint(checkpoint)
-        agent, rng = state["agent"], state["rng"]
-        vars(env).update(state["env"])
+        agent, rng, env = state["agent"], state["rng"], state["env"]
         observation, step, episodes = state["observation"], state["step"], state["episodes"]
         log = RunLog(out, state["log_rows"])
         evals = Schedule(config.eval_every, state["next_eval"])
         saves = Schedule(config.checkpoint_every, state["next_checkpoint"])
     else:
+        env = AvoidVectorEnv(config.num_envs, config.env)
         agent, rng = RBFActorCritic(config.agent), np.random.default_rng(config.seed)
         step = episodes = 0
         if config.demos:
@@ -223,11 +222,10 @@ def train_rbf(config: TrainConfig, out: Path, resume: bool, progress: bool) -> P
         evals, saves = Schedule(config.eval_every, step), Schedule(config.checkpoint_every, step)
 
     def save() -> None:
-        env_state = {k: v for k, v in vars(env).items() if k != "_executor"}
         state = {
             "agent": agent,
             "rng": rng,
-            "env": env_state,
+            "env": env,
             "observation": observation,
             "step": step,
             "episodes": episodes,

@@ -136,6 +136,16 @@ class AvoidVectorEnv(VectorEnv):
             "_final_info": ended,
         }
 
+    def __getstate__(self) -> dict:
+        """Everything but the thread pool, so a training checkpoint can pickle the whole env
+        (encounters in flight, random state) and resume it exactly."""
+        return {key: value for key, value in vars(self).items() if key != "_executor"}
+
+    def __setstate__(self, state: dict) -> None:
+        vars(self).update(state)
+        threads = len(self.tasks)
+        self._executor = ThreadPoolExecutor(threads) if threads > 1 else None
+
     def close_extras(self, **kwargs) -> None:
         if self._executor is not None:
             self._executor.shutdown(wait=True)
