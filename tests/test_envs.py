@@ -110,6 +110,12 @@ def test_vector_env_autoresets_and_matches_spaces():
         if "final_info" in infos:
             ended += int(infos["_final_info"].sum())
             np.testing.assert_array_equal(infos["_final_info"], terminated | truncated)
+            final = infos["final_info"]
+            done = infos["_final_info"]
+            assert np.all(
+                final["min_separation_m"][done]
+                <= final["min_horizontal_m"][done] + 1e-9 + final["min_vertical_m"][done]
+            )
     assert ended >= 64  # every env has finished at least one episode on average
 
 

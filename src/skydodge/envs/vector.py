@@ -125,6 +125,8 @@ class AvoidVectorEnv(VectorEnv):
             "nmac": gather("nmac"),
             "collision": gather("collision"),
             "min_separation_m": gather("min_separation"),
+            "min_horizontal_m": gather("min_horizontal"),
+            "min_vertical_m": gather("min_vertical"),
             "episode_return": self.episode_return.copy(),
             "episode_length": self.episode_length.copy(),
         }
