@@ -110,12 +110,10 @@ def test_vector_env_autoresets_and_matches_spaces():
         if "final_info" in infos:
             ended += int(infos["_final_info"].sum())
             np.testing.assert_array_equal(infos["_final_info"], terminated | truncated)
-            final = infos["final_info"]
-            done = infos["_final_info"]
-            assert np.all(
-                final["min_separation_m"][done]
-                <= final["min_horizontal_m"][done] + 1e-9 + final["min_vertical_m"][done]
-            )
+            final, done = infos["final_info"], infos["_final_info"]
+            # The 3-D minimum is at least each of the separate minima.
+            floor = np.maximum(final["min_horizontal_m"], final["min_vertical_m"])
+            assert np.all(final["min_separation_m"][done] >= floor[done] - 1e-9)
     assert ended >= 64  # every env has finished at least one episode on average
 
 
