@@ -130,3 +130,9 @@ def test_invalid_generator_config_is_rejected():
         GeneratorConfig(time_to_cpa_s=(30.0, 10.0))
     with pytest.raises(ValueError, match="colliding_fraction"):
         GeneratorConfig(colliding_fraction=1.5)
+
+
+@pytest.mark.parametrize("name", ["standard", "smoke", "validation", "heldout"])
+def test_shipped_suites_are_reproduced_by_their_seed_and_generator(name):
+    shipped = resolve_suite(name)
+    assert shipped == generate_suite(name, len(shipped), shipped.seed, shipped.generator)
