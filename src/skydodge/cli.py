@@ -70,16 +70,13 @@ def demo(
     from skydodge.sim.replay import fly
 
     spec = generate_suite("demo", 1, seed, GeneratorConfig(colliding_fraction=1.0))[0]
-    flight = fly(spec, env_config(config), seed=seed)
-    write_video(out / "encounter.mp4", flight.frames, fps=flight_fps(config))
+    settings = env_config(config)
+    flight = fly(spec, settings, seed=seed)
+    write_video(out / "encounter.mp4", flight.frames, fps=settings.frame_rate_hz)
     summary = flight.summary()
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=2))
     print_summary(summary, f"skydodge demo — {spec.name}, unequipped")
     console.print(f"wrote {out / 'encounter.mp4'} and {out / 'summary.json'}")
-
-
-def flight_fps(config: Path | None) -> float:
-    return env_config(config).frame_rate_hz
 
 
 @sim_app.command("suite")
@@ -125,8 +122,9 @@ def sim_render(
     if (suite is None) == (spec is None):
         raise SkydodgeError("give exactly one of --suite or --spec")
     encounter = load_spec(spec) if spec else resolve_suite(suite)[index]
-    flight = fly(encounter, env_config(config), seed=seed)
-    write_video(out, flight.frames, fps=flight_fps(config))
+    settings = env_config(config)
+    flight = fly(encounter, settings, seed=seed)
+    write_video(out, flight.frames, fps=settings.frame_rate_hz)
     print_summary(flight.summary(), encounter.name)
     console.print(f"wrote {out}")
 

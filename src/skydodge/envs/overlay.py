@@ -8,6 +8,8 @@ from typing import Any
 import cv2
 import numpy as np
 
+from skydodge.geometry import uv_to_pixel
+
 TEXT = (255, 255, 255)
 TRUTH = (255, 64, 64)
 OWNSHIP = (80, 200, 255)
@@ -30,7 +32,8 @@ def draw_overlay(
             canvas, (x0 - 2, y0 - 2), (x1 + scale + 1, y1 + scale + 1), TRUTH, 1, cv2.LINE_AA
         )
     if info.get("visible"):
-        centre = (int((info["u"] + width / 2) * scale), int((info["v"] + height / 2) * scale))
+        column, row = (uv_to_pixel(np.array([info["u"], info["v"]]), width, height) + 0.5) * scale
+        centre = (int(column), int(row))
         cv2.drawMarker(canvas, centre, TRUTH, cv2.MARKER_CROSS, 10, 1, cv2.LINE_AA)
     lines = [
         f"t {info['time_s']:5.1f} s   range {info['range_m']:7.1f} m",
