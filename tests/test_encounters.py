@@ -132,7 +132,7 @@ def test_invalid_generator_config_is_rejected():
         GeneratorConfig(colliding_fraction=1.5)
 
 
-@pytest.mark.parametrize("name", ["standard", "smoke", "validation", "heldout"])
+@pytest.mark.parametrize("name", ["standard", "smoke", "validation", "heldout", "tracking"])
 def test_shipped_suites_are_reproduced_by_their_seed_and_generator(name):
     shipped = resolve_suite(name)
     assert shipped == generate_suite(name, len(shipped), shipped.seed, shipped.generator)

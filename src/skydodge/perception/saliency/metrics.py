@@ -34,7 +34,6 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-import cv2
 import numpy as np
 from py_sod_metrics import (
     MAE,
@@ -47,10 +46,10 @@ from py_sod_metrics import (
 )
 
 from skydodge.perception import PerceptionError
+from skydodge.perception.obstacle import label_blobs
 
 BETA2 = 0.3
 GROW_PX = 3
-THRESHOLD_FLOOR = 0.5
 SIZE_BANDS = ("<10", "10-100", ">100")  # O < 10, 10 ≤ O ≤ 100, O > 100 (pixels)
 
 
@@ -94,33 +93,15 @@ class Truth:
         return "<10" if self.pixels < 10 else "10-100" if self.pixels <= 100 else ">100"
 
 
-def detection_threshold(saliency: np.ndarray) -> float:
-    """The blob threshold (module doc, step 1)."""
-    return max(THRESHOLD_FLOOR, min(2.0 * float(saliency.mean()), 1.0))
-
-
 def find_blobs(saliency: np.ndarray, threshold: float | None = None) -> list[Blob]:
-    """The blobs of a map (module doc), strongest first."""
-    threshold = detection_threshold(saliency) if threshold is None else threshold
-    binary = (saliency >= threshold).astype(np.uint8)
-    count, labels = cv2.connectedComponents(binary, connectivity=8)
-    if count <= 1:
-        return []
-    inside = labels > 0
-    label = labels[inside] - 1
-    values = saliency[inside].astype(np.float64)
-    rows, cols = np.nonzero(inside)
-    mass = np.bincount(label, values, count - 1)
-    weight = np.maximum(mass, np.finfo(float).tiny)
-    x = np.bincount(label, values * (cols + 0.5), count - 1) / weight
-    y = np.bincount(label, values * (rows + 0.5), count - 1) / weight
-    pixels = np.bincount(label, minlength=count - 1)
-    peak = np.zeros(count - 1)
-    np.maximum.at(peak, label, values)
-    order = np.lexsort((-mass, -peak))
+    """The blobs of a map (module doc), strongest first: the runtime extractor's blobs
+    (``perception/obstacle.py``), so the evaluation scores what the tracker is given."""
+    blobs = label_blobs(saliency, threshold)
     return [
-        Blob(float(x[i]), float(y[i]), int(pixels[i]), float(peak[i]), float(mass[i]))
-        for i in order
+        Blob(float(x), float(y), int(n), float(p), float(m))
+        for x, y, n, p, m in zip(
+            blobs.x, blobs.y, blobs.pixels, blobs.peak, blobs.mass, strict=True
+        )
     ]
 
 

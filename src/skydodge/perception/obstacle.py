@@ -1,0 +1,170 @@
+"""The obstacle's image state from a saliency map: candidate blobs, and which one is the obstacle.
+
+1. *Threshold.* A map is thresholded at ``max(0.5, min(2·mean, 1))``, the rule the detection
+   metrics use (``saliency/metrics.py``), so what the evaluation calls a detection is what the
+   runtime sees. Twice the mean is the adaptive threshold of the salient-object literature: a
+   map that lights up a large area (a big target, a bright cloud edge) raises its own bar. The
+   floor of 0.5 keeps a faint background response from becoming blobs, since a map of empty
+   sky, or of a target a few pixels big, has a mean near zero.
+2. *Candidates* are the 8-connected components above the threshold (OpenCV), each with its
+   saliency-weighted centre ``(u, v)`` (DESIGN.md: u right, v down, from the image centre), its
+   pixel count ``O``, and its peak and mean saliency. They are ordered strongest first: highest
+   peak, then largest saliency mass.
+3. *The obstacle.* With a track, among the candidates inside its gate (``d² ≤ threshold`` of
+   the centre, with the innovation covariance of the centre), so that a strong clutter blob
+   far from the track cannot steal it, the one nearest to the track's predicted measurement
+   ``(u, v, ln O)`` in the Mahalanobis sense. The size counts because a target breaks up at
+   the threshold: a long, thin aircraft becomes its body and a few one-pixel fragments along
+   its wings, and a fragment that happens to lie nearer the predicted centre is not the
+   target, as its size says. Without a track, the strongest candidate.
+
+A map that is empty, wrongly shaped, not floating point, or holds NaN or infinite values is not
+used: :func:`extract` flags it (``problem``) and returns no obstacle, so the tracker coasts and a
+flight loop carries on; the caller decides whether a flag is fatal.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+THRESHOLD_FLOOR = 0.5
+
+
+def detection_threshold(saliency: np.ndarray) -> float:
+    """The blob threshold (module doc, step 1)."""
+    return max(THRESHOLD_FLOOR, min(2.0 * float(saliency.mean()), 1.0))
+
+
+@dataclass(frozen=True)
+class Blobs:
+    """The blobs of a map as arrays, strongest first. ``x, y``: saliency-weighted centroids in
+    pixels from the top-left corner (x right, y down, pixel centres at i + ½)."""
+
+    x: np.ndarray
+    y: np.ndarray
+    pixels: np.ndarray
+    peak: np.ndarray
+    mass: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.x)
+
+
+def label_blobs(saliency: np.ndarray, threshold: float | None = None) -> Blobs:
+    """The 8-connected blobs of a finite map at ``threshold`` (default: module doc, step 1)."""
+    threshold = detection_threshold(saliency) if threshold is None else threshold
+    binary = (saliency >= threshold).astype(np.uint8)
+    count, labels = cv2.connectedComponents(binary, connectivity=8)
+    inside = labels > 0
+    label = labels[inside] - 1
+    values = saliency[inside].astype(np.float64)
+    rows, cols = np.nonzero(inside)
+    n = count - 1
+    mass = np.bincount(label, values, n)
+    weight = np.maximum(mass, np.finfo(float).tiny)
+    x = np.bincount(label, values * (cols + 0.5), n) / weight
+    y = np.bincount(label, values * (rows + 0.5), n) / weight
+    pixels = np.bincount(label, minlength=n)
+    peak = np.zeros(n)
+    np.maximum.at(peak, label, values)
+    order = np.lexsort((-mass, -peak))
+    return Blobs(x[order], y[order], pixels[order], peak[order], mass[order])
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One blob in the method's image coordinates: centre ``(u, v)`` px, ``pixels`` = O."""
+
+    u: float
+    v: float
+    pixels: int
+    peak: float
+    mean: float
+
+
+@dataclass(frozen=True)
+class Gate:
+    """Where a track expects its obstacle: the predicted measurement, ``(u, v)`` or
+    ``(u, v, ln O)``, and its innovation covariance (2×2 or 3×3); a candidate is inside if the
+    ``d²`` of its centre ``(u, v)`` alone is at most ``threshold``."""
+
+    centre: np.ndarray
+    covariance: np.ndarray
+    threshold: float
+
+    def distances(self, candidates: list[Candidate]) -> np.ndarray:
+        """Squared Mahalanobis distance of each candidate from the gate's centre, over every
+        dimension of the gate."""
+        return _distances(candidates, self.centre, self.covariance)
+
+    def inside(self, candidates: list[Candidate]) -> np.ndarray:
+        """Which candidates' centres ``(u, v)`` lie inside the gate."""
+        return _distances(candidates, self.centre[:2], self.covariance[:2, :2]) <= self.threshold
+
+
+def _distances(candidates: list[Candidate], centre: np.ndarray, covariance: np.ndarray):
+    measured = np.array([[c.u, c.v, np.log(c.pixels)] for c in candidates]).reshape(-1, 3)
+    offsets = measured[:, : len(centre)] - centre
+    return np.einsum("ni,ij,nj->n", offsets, np.linalg.inv(covariance), offsets)
+
+
+@dataclass(frozen=True)
+class Extraction:
+    """What one map gave: every candidate (strongest first), the one chosen as the obstacle
+    (None: no obstacle found, or the map was not used) and, for a map that was not used, why."""
+
+    candidates: list[Candidate]
+    chosen: Candidate | None
+    problem: str | None = None
+
+
+def check_map(saliency: object, shape: tuple[int, int]) -> str | None:
+    """Why a saliency map cannot be used, naming the value at fault; None if it can."""
+    if not isinstance(saliency, np.ndarray):
+        return f"saliency map is a {type(saliency).__name__}, not a NumPy array"
+    if saliency.size == 0:
+        return f"saliency map is empty (shape {saliency.shape})"
+    if saliency.shape != shape:
+        return f"saliency map has shape {saliency.shape}, expected {shape}"
+    if saliency.dtype not in (np.float32, np.float64):
+        return f"saliency map has dtype {saliency.dtype}, expected float32 or float64"
+    bad = int(np.count_nonzero(~np.isfinite(saliency)))
+    if bad:
+        return f"saliency map has {bad} NaN or infinite values"
+    return None
+
+
+def candidates_of(saliency: np.ndarray) -> list[Candidate]:
+    """The candidate blobs of a valid map (module doc, steps 1–2), strongest first."""
+    blobs = label_blobs(np.clip(saliency, 0.0, 1.0))
+    height, width = saliency.shape
+    return [
+        Candidate(float(x - width / 2), float(y - height / 2), int(n), float(p), float(m / n))
+        for x, y, n, p, m in zip(
+            blobs.x, blobs.y, blobs.pixels, blobs.peak, blobs.mass, strict=True
+        )
+    ]
+
+
+def choose(candidates: list[Candidate], gate: Gate | None) -> Candidate | None:
+    """The obstacle among the candidates (module doc, step 3)."""
+    if not candidates:
+        return None
+    if gate is None:
+        return candidates[0]
+    distances = np.where(gate.inside(candidates), gate.distances(candidates), np.inf)
+    nearest = int(np.argmin(distances))
+    return candidates[nearest] if np.isfinite(distances[nearest]) else None
+
+
+def extract(saliency: object, shape: tuple[int, int], gate: Gate | None = None) -> Extraction:
+    """Candidates and the obstacle of one map of the given ``(height, width)``; a map that cannot
+    be used is flagged, not raised (module doc)."""
+    problem = check_map(saliency, shape)
+    if problem is not None:
+        return Extraction([], None, problem)
+    candidates = candidates_of(saliency)
+    return Extraction(candidates, choose(candidates, gate))

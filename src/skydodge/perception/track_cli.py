@@ -1,0 +1,150 @@
+"""``skydodge track``: watch the tracker on one encounter (``run``), score it on a suite (``eval``).
+
+``--method truth-noise`` is the ground truth + noise saliency source of ``track_eval.py`` (a
+benchmark aid, not a detector); every other name is a detector of ``make_method``.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated
+
+import numpy as np
+import typer
+from rich.console import Console
+
+from skydodge.config import atomic_write_text
+
+TRUTH_NOISE = "truth-noise"
+CANDIDATE, CHOSEN, TRACK = (120, 255, 120), (0, 255, 255), (255, 255, 0)
+
+track_app = typer.Typer(no_args_is_help=True, help="Obstacle tracking: videos and evaluation.")
+console = Console()
+
+MethodOption = Annotated[
+    str, typer.Option(help=f"Detector name, or {TRUTH_NOISE} (ground truth + noise).")
+]
+WeightsOption = Annotated[Path | None, typer.Option(help="Weights of a learned detector.")]
+ConfigOption = Annotated[Path | None, typer.Option("--config", help="TOML [EnvConfig].")]
+
+
+def saliency_source(method: str, weights: Path | None, seed: int):
+    """The saliency source called ``method`` (module docstring)."""
+    from skydodge.perception.saliency import make_method
+    from skydodge.perception.track_eval import TruthNoiseSaliency, detector_source
+
+    if method == TRUTH_NOISE:
+        return TruthNoiseSaliency(seed=seed)
+    return detector_source(make_method(method, weights))
+
+
+@track_app.command("run")
+def track_run(
+    out: Annotated[Path, typer.Option(help="Video to write (.mp4 or .gif).")],
+    suite: Annotated[str, typer.Option(help="Shipped suite name or suite file.")] = "tracking",
+    index: Annotated[int, typer.Option(help="Encounter index in the suite.")] = 0,
+    method: MethodOption = "cnn",
+    weights: WeightsOption = None,
+    seed: Annotated[int, typer.Option(help="Renderer (and truth-noise) seed.")] = 0,
+    config: ConfigOption = None,
+) -> None:
+    """Fly one encounter unequipped and write its video: saliency overlay, candidate blobs,
+    chosen blob, track with its 2-σ ellipse, predicted path and τ."""
+    from skydodge.cli import env_config
+    from skydodge.eval.video import write_video
+    from skydodge.perception.track_eval import fly_rendered, make_observer
+    from skydodge.perception.tracker import TrackerConfig
+    from skydodge.sim.encounters import resolve_suite
+
+    spec = resolve_suite(suite)[index]
+    settings = env_config(config)
+    source = saliency_source(method, weights, seed)
+    observer = make_observer(settings, TrackerConfig())
+    frames, path = [], []
+    for frame in fly_rendered(spec, settings, seed):
+        saliency = source(frame.image, frame.truth)
+        observer.observe_maps([saliency], [frame.roll], [frame.heading_offset], [frame.pitch])
+        path.append(frame.positions)
+        frames.append(draw_tracking(frame, saliency, observer, path))
+    write_video(out, frames, fps=settings.frame_rate_hz)
+    console.print(f"wrote {out}: {len(frames)} frames of {spec.name}")
+
+
+@track_app.command("eval")
+def track_eval(
+    json_out: Annotated[Path, typer.Option("--json", help="Write the figures here.")],
+    suite: Annotated[str, typer.Option(help="Shipped suite name or suite file.")] = "tracking",
+    method: MethodOption = "cnn",
+    weights: WeightsOption = None,
+    count: Annotated[int | None, typer.Option(min=1, help="First N encounters only.")] = None,
+    drop_fraction: Annotated[float, typer.Option(min=0.0, max=0.95)] = 0.3,
+    seed: Annotated[int, typer.Option(help="Seed of renderer noise and frame drops.")] = 0,
+    config: ConfigOption = None,
+) -> None:
+    """Track every encounter of a suite (flown unequipped) and write the tracking figures."""
+    from skydodge.cli import env_config, print_summary
+    from skydodge.perception.track_eval import evaluate_tracking
+    from skydodge.sim.encounters import resolve_suite
+
+    encounters = resolve_suite(suite)
+    source = saliency_source(method, weights, seed)
+    results = {"method": method} | evaluate_tracking(
+        encounters, source, env_config(config), None, count, drop_fraction, seed, progress=True
+    )
+    atomic_write_text(json_out, json.dumps(results, indent=2))
+    print_summary(results, f"skydodge track eval — {encounters.name}, {method}")
+    console.print(f"wrote {json_out}")
+
+
+def draw_tracking(frame, saliency: np.ndarray, observer, path: list) -> np.ndarray:
+    """The 2× overlay view (``envs/overlay.py``) of a frame (a ``track_eval.Frame``) with the
+    observer's (a ``TrackedObserver``) candidates, chosen blob and track drawn on it."""
+    import cv2
+
+    from skydodge.envs.overlay import draw_overlay
+    from skydodge.geometry import uv_to_pixel
+    from skydodge.perception.track_eval import HORIZON_S
+
+    scale = 2
+    saliency = np.clip(saliency, 0, 1)
+    heat = cv2.applyColorMap((saliency * 255).astype(np.uint8), cv2.COLORMAP_HOT)
+    weight = 0.7 * np.clip((saliency - 0.2) / 0.8, 0, 1)[..., None]  # faint response untinted
+    tinted = (frame.image * (1 - weight) + heat[..., ::-1] * weight).astype(np.uint8)
+    canvas = draw_overlay(tinted, frame.truth, frame.info, path, scale)
+    width, height = observer.width, observer.height
+
+    def at(uv) -> tuple[int, int]:
+        column, row = (uv_to_pixel(np.asarray(uv), width, height) + 0.5) * scale
+        return int(column), int(row)
+
+    extraction = observer.extractions[0]
+    for candidate in extraction.candidates:
+        cv2.circle(canvas, at((candidate.u, candidate.v)), 6, CANDIDATE, 1, cv2.LINE_AA)
+    if extraction.chosen is not None:
+        centre = at((extraction.chosen.u, extraction.chosen.v))
+        cv2.drawMarker(canvas, centre, CHOSEN, cv2.MARKER_SQUARE, 14, 1, cv2.LINE_AA)
+    tracker = observer.tracker
+    lines = [extraction.problem] if extraction.problem else []
+    if tracker.confirmed[0]:
+        mean, covariance = tracker.image_state()
+        x, covariance = mean[0], covariance[0, :2, :2]
+        values, vectors = np.linalg.eigh(covariance)
+        axes = tuple(int(2 * scale * np.sqrt(max(value, 0.0))) + 1 for value in values)
+        angle = float(np.degrees(np.arctan2(vectors[1, 0], vectors[0, 0])))
+        cv2.ellipse(canvas, at(x[:2]), axes, angle, 0, 360, TRACK, 1, cv2.LINE_AA)
+        points = np.array([at(x[:2])] + [at(uv) for uv in observer.trajectory(HORIZON_S)[0]])
+        cv2.polylines(canvas, [points.astype(np.int32)], False, TRACK, 1, cv2.LINE_AA)
+        ttc = tracker.time_to_collision()
+        state = "closing" if ttc.closing[0] else "receding" if ttc.receding[0] else "steady"
+        tau = f"{ttc.tau[0]:.1f} +- {ttc.tau_std[0]:.1f} s" if ttc.closing[0] else "-"
+        coast = f"   coasting {tracker.misses[0]}" if tracker.misses[0] else ""
+        lines.append(f"track {tracker.track_id[0]}  tau {tau}  {state}{coast}")
+        true_tau = f"{frame.ttc_true_s:.1f} s" if np.isfinite(frame.ttc_true_s) else "-"
+        lines.append(f"true tau {true_tau}")
+    else:
+        lines.append("no track")
+    for i, line in enumerate(lines):
+        y = canvas.shape[0] - 10 - 16 * (len(lines) - 1 - i)
+        cv2.putText(canvas, line, (6, y), cv2.FONT_HERSHEY_SIMPLEX, 0.42, TRACK, 1, cv2.LINE_AA)
+    return canvas

@@ -1,0 +1,299 @@
+"""How well detector + tracker follow the obstacle over rendered encounters (``track eval``).
+
+Each encounter of a suite is flown unequipped (straight on, to its end) and rendered; every
+frame goes through the detector (a saliency source) and two :class:`TrackedObserver`\\ s: one that
+sees every frame, and one from which ``drop_fraction`` of the frames are taken at random
+(seeded), so that it coasts through them. Against the renderer's exact ground truth:
+
+``track_held``
+    share of the frames in which the target covers ≥ 4 px (its mask) where a confirmed track's
+    centre lies in the target's box grown by 3 px (the detection metrics' rule).
+``pred_rmse_px``
+    RMS error of the track's 0.5-s-ahead predicted ``(u, v)`` (where the camera will see it,
+    ``TrackedObserver.trajectory``) against the true centre 0.5 s later, over the frames
+    where the track is held and the target covers ≥ 4 px then; ``pred_rmse_hold_px`` is the
+    same for holding the last raw detection, ``pred_rmse_ratio`` the first over the second
+    (below 1: the filter beats holding).
+``pred_rmse_drop30_px``
+    ``pred_rmse_px`` of the observer that lost ``drop_fraction`` of its frames.
+``ttc_rel_err_median``
+    median ``|τ − τ_true| / τ_true`` over the held frames with a closing true
+    ``τ_true = range / −range rate`` under 10 s (a τ that is not closing counts as infinite;
+    an infinite median is written as null, ``ttc_not_closing_share`` says how often).
+``false_tracks_per_min``
+    tracks confirmed away from the target (or while none is in view), per minute flown.
+
+:class:`TruthNoiseSaliency` is a benchmark and test aid, *not a detector*: it makes saliency
+maps from the renderer's exact coverage plus pixel noise, random clutter spots and random
+target dropouts, so the tracker can be developed and judged without a trained CNN.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+
+import numpy as np
+from pydantic import Field
+from rich.progress import track
+
+from skydodge.config import StrictModel
+from skydodge.envs.avoid import AvoidTask, EnvConfig
+from skydodge.geometry import wrap_angle
+from skydodge.perception.saliency import SaliencyMethod
+from skydodge.perception.saliency.metrics import GROW_PX
+from skydodge.perception.tracked import TrackedObserver
+from skydodge.perception.tracker import TrackerConfig
+from skydodge.sim.encounters import EncounterSuite
+from skydodge.sim.render import GroundTruth, Renderer
+
+HORIZON_S = 0.5
+MIN_PIXELS = 4
+TTC_MAX_S = 10.0
+
+# A saliency source: the RGB frame and its ground truth in, a saliency map out.
+SaliencySource = Callable[[np.ndarray, GroundTruth], np.ndarray]
+
+
+class TruthNoiseConfig(StrictModel):
+    """How :class:`TruthNoiseSaliency` spoils the exact coverage."""
+
+    contrast: float = Field(0.9, gt=0, le=1, description="response of a fully covered pixel")
+    noise_std: float = Field(0.1, ge=0, description="Gaussian pixel noise")
+    miss_probability: float = Field(0.05, ge=0, le=1, description="frames the target is missed")
+    clutter_per_frame: float = Field(0.3, ge=0, description="mean clutter spots per frame")
+    clutter_sigma_px: tuple[float, float] = Field((0.6, 2.0), description="spot sizes (σ, px)")
+
+
+class TruthNoiseSaliency:
+    """Ground truth + noise as a saliency source (module docstring): a test and benchmark aid
+    standing in for a detector, with known, tunable faults."""
+
+    def __init__(self, config: TruthNoiseConfig | None = None, seed: int = 0) -> None:
+        self.config = config or TruthNoiseConfig()
+        self.rng = np.random.default_rng(seed)
+
+    def __call__(self, image: np.ndarray, truth: GroundTruth) -> np.ndarray:
+        cfg, rng = self.config, self.rng
+        height, width = truth.coverage.shape
+        response = rng.normal(0.0, cfg.noise_std, (height, width))
+        if rng.random() >= cfg.miss_probability:
+            response += cfg.contrast * truth.coverage
+        rows, cols = np.mgrid[0:height, 0:width]
+        for _ in range(rng.poisson(cfg.clutter_per_frame)):
+            y, x = rng.uniform(0, height), rng.uniform(0, width)
+            sigma = rng.uniform(*cfg.clutter_sigma_px)
+            box = (slice(max(0, int(y - 4 * sigma)), int(y + 4 * sigma) + 1),
+                   slice(max(0, int(x - 4 * sigma)), int(x + 4 * sigma) + 1))  # fmt: skip
+            distance2 = (rows[box] + 0.5 - y) ** 2 + (cols[box] + 0.5 - x) ** 2
+            response[box] += rng.uniform(0.6, 1.0) * np.exp(-distance2 / (2 * sigma**2))
+        return np.clip(response, 0.0, 1.0).astype(np.float32)
+
+
+def detector_source(detector: SaliencyMethod) -> SaliencySource:
+    """A detector as a saliency source (it sees the frame only)."""
+    return lambda image, truth: detector.predict(image)
+
+
+@dataclass
+class Frame:
+    """One rendered frame of a flight and what the simulator knows about it."""
+
+    image: np.ndarray
+    truth: GroundTruth
+    info: dict
+    ttc_true_s: float  # range / −range rate when closing, else inf
+    roll: float
+    pitch: float
+    heading_offset: float
+    positions: tuple[np.ndarray, np.ndarray]  # ownship and intruder, NED (m), for the map
+
+
+def fly_rendered(
+    spec, config: EnvConfig, seed: int = 0, decide: Callable[[Frame], np.ndarray] | None = None
+) -> Iterator[Frame]:
+    """Fly ``spec`` to its end, rendering every frame (as ``AvoidVision-v0``): straight on,
+    or with the action ``decide(frame)`` returns for each frame (the demo's vision agent)."""
+    config = config.model_copy(update={"terminate_on_nmac": False})
+    task = AvoidTask(config)
+    renderer = Renderer(task.camera, config.render, config.scenery_seed)
+    renderer.reseed(seed)
+    task.reset([spec])
+    done = False
+    while True:
+        world = task.world
+        image, truth = renderer.render(world.scenes()[0])
+        rate = float(world.range_rate[0])
+        own = world.ownship.state
+        frame = Frame(
+            image,
+            truth,
+            task.info(0),
+            float(world.obstacle.range_m[0]) / -rate if rate < 0 else np.inf,
+            float(own.roll[0]),
+            float(own.pitch[0]),
+            float(wrap_angle(own.yaw[0] - world.mission_heading[0])),
+            (own.position[0].copy(), world.intruder_position[0].copy()),
+        )
+        action = np.zeros((1, 2)) if decide is None else np.reshape(decide(frame), (1, 2))
+        yield frame
+        if done:
+            return
+        *_, terminated, truncated, _ = task.step(action)
+        done = bool(terminated[0] or truncated[0])
+
+
+def make_observer(config: EnvConfig, tracker: TrackerConfig) -> TrackedObserver:
+    camera = config.camera
+    return TrackedObserver(
+        (camera.width, camera.height),
+        config.airframe.max_bank,
+        config.dt,
+        tracker,
+        hfov=camera.hfov,
+    )
+
+
+def on_target(uv: np.ndarray, truth: GroundTruth) -> bool:
+    """Is the centre ``uv`` in the target's box grown by :data:`GROW_PX`?"""
+    if truth.bbox is None:
+        return False
+    height, width = truth.mask.shape
+    x, y = uv[0] + width / 2, uv[1] + height / 2
+    x0, y0, x1, y1 = truth.bbox
+    return x0 - GROW_PX <= x <= x1 + GROW_PX and y0 - GROW_PX <= y <= y1 + GROW_PX
+
+
+@dataclass
+class _Record:
+    """Per-frame records of one observer over one encounter."""
+
+    held: list[bool]
+    predicted: list[np.ndarray]
+    tau: list[float]
+    false_tracks: int = 0
+
+    @classmethod
+    def empty(cls) -> _Record:
+        return cls([], [], [])
+
+    def add(self, observer: TrackedObserver, truth: GroundTruth, confirmed_ids: set) -> None:
+        tracker = observer.tracker
+        held = bool(tracker.confirmed[0]) and on_target(tracker.image_state()[0][0, :2], truth)
+        self.held.append(held)
+        self.predicted.append(observer.trajectory(HORIZON_S)[0, -1])
+        self.tau.append(float(tracker.time_to_collision().tau[0]))
+        track_id = int(tracker.track_id[0])
+        if tracker.confirmed[0] and track_id not in confirmed_ids:
+            confirmed_ids.add(track_id)
+            self.false_tracks += not held
+
+
+class TrackingEvaluation:
+    """Accumulates encounters; :meth:`results` gives the figures of the module docstring."""
+
+    def __init__(self, config: EnvConfig, tracker: TrackerConfig, drop_fraction: float) -> None:
+        self.config, self.tracker, self.drop_fraction = config, tracker, drop_fraction
+        self.steps = round(HORIZON_S * config.frame_rate_hz)
+        self.frames = 0
+        self.held: list[bool] = []  # frames with the target ≥ MIN_PIXELS
+        self.errors: dict[str, list[float]] = {"track": [], "hold": [], "drop": []}
+        self.ttc_errors: list[float] = []
+        self.false_tracks = 0
+
+    def add(self, frames: Iterator[Frame], source: SaliencySource, drop_seed: int) -> None:
+        """Track one flight's frames through ``source`` and record them."""
+        drops = np.random.default_rng(drop_seed)
+        full, lossy = (make_observer(self.config, self.tracker) for _ in range(2))
+        records = {"track": _Record.empty(), "drop": _Record.empty()}
+        ids: dict[str, set] = {"track": set(), "drop": set()}
+        truths, hold, ttc_true, last = [], [], [], np.full(2, np.nan)
+        for frame in frames:
+            saliency = source(frame.image, frame.truth)
+            attitude = ([frame.roll], [frame.heading_offset], [frame.pitch])
+            full.observe_maps([saliency], *attitude)
+            dropped = drops.random() < self.drop_fraction
+            lossy.observe_maps([None if dropped else saliency], *attitude)
+            chosen = full.extractions[0].chosen
+            if chosen is not None:
+                last = np.array([chosen.u, chosen.v])
+            hold.append(last)
+            records["track"].add(full, frame.truth, ids["track"])
+            records["drop"].add(lossy, frame.truth, ids["drop"])
+            truths.append((frame.truth.pixels, frame.truth.centre_uv.copy()))
+            ttc_true.append(frame.ttc_true_s)
+        self._score(records, truths, hold, ttc_true)
+
+    def _score(self, records, truths, hold, ttc_true) -> None:
+        pixels = np.array([p for p, _ in truths])
+        centre = np.array([c for _, c in truths])
+        track = records["track"]
+        held = np.array(track.held)
+        self.frames += len(pixels)
+        self.held += list(held[pixels >= MIN_PIXELS])
+        self.false_tracks += track.false_tracks
+        later = np.zeros(len(pixels), bool)
+        later[: -self.steps] = pixels[self.steps :] >= MIN_PIXELS
+        target = np.roll(centre, -self.steps, axis=0)
+        for name, record, predicted in (
+            ("track", track, track.predicted),
+            ("hold", track, hold),
+            ("drop", records["drop"], records["drop"].predicted),
+        ):
+            scored = np.array(record.held) & later
+            error = np.array(predicted)[scored] - target[scored]
+            self.errors[name] += list(np.einsum("ni,ni->n", error, error))
+        ttc_true = np.array(ttc_true)
+        closing = held & (ttc_true < TTC_MAX_S)
+        self.ttc_errors += list(np.abs(np.array(track.tau)[closing] / ttc_true[closing] - 1))
+
+    def results(self) -> dict[str, float | int | None]:
+        def rmse(name: str) -> float | None:
+            return float(np.sqrt(np.mean(self.errors[name]))) if self.errors[name] else None
+
+        track, hold = rmse("track"), rmse("hold")
+        minutes = self.frames * self.config.dt / 60
+        median_ttc = float(np.median(self.ttc_errors)) if self.ttc_errors else None
+        return {
+            "track_held": float(np.mean(self.held)) if self.held else None,
+            "pred_rmse_px": track,
+            "pred_rmse_hold_px": hold,
+            "pred_rmse_ratio": track / hold if track is not None and hold else None,
+            "pred_rmse_drop30_px": rmse("drop"),
+            # JSON has no infinity: an infinite median (τ mostly not closing) is written as null
+            "ttc_rel_err_median": median_ttc
+            if median_ttc is not None and median_ttc < np.inf
+            else None,
+            "ttc_not_closing_share": float(np.mean(np.isinf(self.ttc_errors)))
+            if self.ttc_errors
+            else None,
+            "false_tracks_per_min": self.false_tracks / minutes if minutes else None,
+            "frames": self.frames,
+            "frames_target_4px": len(self.held),
+            "pred_frames": len(self.errors["track"]),
+            "ttc_frames": len(self.ttc_errors),
+            "false_tracks": self.false_tracks,
+            "drop_fraction": self.drop_fraction,
+        }
+
+
+def evaluate_tracking(
+    suite: EncounterSuite,
+    source: SaliencySource,
+    config: EnvConfig | None = None,
+    tracker: TrackerConfig | None = None,
+    count: int | None = None,
+    drop_fraction: float = 0.3,
+    seed: int = 0,
+    progress: bool = False,
+) -> dict:
+    """The tracking figures (module docstring) over the first ``count`` encounters of ``suite``
+    (all by default); ``seed`` seeds the renderer's noise and the frame drops."""
+    config, tracker = config or EnvConfig(), tracker or TrackerConfig()
+    evaluation = TrackingEvaluation(config, tracker, drop_fraction)
+    specs = suite.encounters[:count]
+    for index, spec in track(
+        list(enumerate(specs)), "tracking", disable=not progress, transient=True
+    ):
+        evaluation.add(fly_rendered(spec, config, seed + index), source, seed + index)
+    return {"suite": suite.name, "encounters": len(specs)} | evaluation.results()

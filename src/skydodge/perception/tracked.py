@@ -1,0 +1,213 @@
+"""What the camera gives the policy: frames → detector → obstacle extractor → tracker → the
+``Avoid-v0`` state observation, so every policy can be trained and flown on the true state or
+on the tracked one, unchanged.
+
+:class:`TrackedObserver` is the core, outside Gymnasium (the vision agent of ``pipeline.py``
+calls it too): saliency maps (or frames, through a detector) and the ownship's attitude in, the
+nine features of ``Avoid-v0`` out (``envs/avoid.py``), for N encounters at once. From a confirmed
+track: ``ū = u/(w/2)``, ``v̄ = v/(h/2)``, ``Õ = ln(1+O)/ln(1+w·h)`` with ``O = exp(s)``, the rates
+``u̇/(w/2)``, ``v̇/(h/2)`` and the looming rate ``d ln(1+O)/dt = ṡ·O/(1+O)`` (``s = ln O``) from
+the filter's image state (``tracker.py``; not frame differences: the filter is what smooths
+them), clipped to ±3. Without a confirmed track,
+or with its centre predicted outside the image (the obstacle has left it), the obstacle is out
+of view and the observation is the method's goal state, as in ``Avoid-v0``: ``(ū, v̄)`` at the
+image margin where the track was last inside, ``Õ = 0``, rates zero, visible 0. Bank and
+heading come from the ownship's own attitude, which a real UAV knows from its INS; so does the
+camera's rotation between frames (from roll, pitch and heading, the camera looking along body
+x), which the tracker takes out of the image motion.
+
+:class:`TrackedObservationEnv` wraps ``AvoidVision-v0`` with it: same reward, termination and
+info (plus the track's τ), the ``Avoid-v0`` observation space.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from skydodge.envs.avoid import RATE_LIMIT, STATE_FEATURES, AvoidVisionEnv, EnvConfig
+from skydodge.geometry import body_to_world, focal_length_px, wrap_angle
+from skydodge.perception.obstacle import Extraction, extract
+from skydodge.perception.saliency import SaliencyMethod, make_method
+from skydodge.perception.tracker import Tracker, TrackerConfig, camera_rotation, measurement
+from skydodge.sim.camera import CameraConfig
+
+
+class TrackedObserver:
+    """Saliency maps (or frames) and ownship attitude → ``Avoid-v0`` observations (module doc).
+
+    ``camera_size`` is ``(width, height)`` and ``hfov`` (rad) its horizontal field of view
+    (default: ``CameraConfig``'s); ``max_bank`` (rad) normalises the bank feature.
+    After each call, :attr:`extractions` holds every encounter's candidates and chosen blob,
+    and :attr:`tracker` the tracks (their state, covariance, predictions and τ).
+    """
+
+    def __init__(
+        self,
+        camera_size: tuple[int, int],
+        max_bank: float,
+        dt: float,
+        config: TrackerConfig | None = None,
+        detector: SaliencyMethod | None = None,
+        num: int = 1,
+        hfov: float | None = None,
+    ) -> None:
+        self.width, self.height = camera_size
+        self.max_bank = max_bank
+        self.detector = detector
+        focal_px = focal_length_px(self.width, CameraConfig().hfov if hfov is None else hfov)
+        self.tracker = Tracker(config or TrackerConfig(), dt, num, focal_px)
+        self.num = num
+        self._half = np.array([self.width / 2, self.height / 2])
+        self._log_image_size = np.log1p(self.width * self.height)
+        self.extractions: list[Extraction] = []
+        self.reset()
+
+    def reset(self, rows: np.ndarray | slice = slice(None)) -> None:
+        """New encounters at ``rows``: no track, nothing seen yet (the obstacle at the centre)."""
+        self.tracker.reset(rows)
+        if isinstance(rows, slice):
+            self._exit_uv = np.zeros((self.num, 2))
+            self._camera = np.full((self.num, 3, 3), np.nan)  # camera→world at the last frame
+        else:
+            self._exit_uv[rows] = 0.0
+            self._camera[rows] = np.nan
+
+    def observe(
+        self,
+        frames: Sequence[np.ndarray],
+        roll: np.ndarray,
+        heading_offset: np.ndarray,
+        pitch: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """One frame per encounter through the detector, then :meth:`observe_maps`."""
+        if self.detector is None:
+            raise TypeError("TrackedObserver.observe needs a detector; use observe_maps")
+        maps = self.detector.predict_batch(frames)
+        return self.observe_maps(maps, roll, heading_offset, pitch)
+
+    def observe_maps(
+        self,
+        maps: Sequence[np.ndarray | None],
+        roll: np.ndarray,
+        heading_offset: np.ndarray,
+        pitch: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """One saliency map per encounter (None: the frame was lost) → observations (N, 9).
+
+        ``roll`` is the ownship's bank (rad), ``heading_offset`` its heading minus the mission
+        heading (rad), ``pitch`` its pitch (rad; None: level), each (N,). Together they give
+        the camera's rotation since the last frame, which :meth:`Tracker.predict` takes out.
+        """
+        roll, heading_offset = np.asarray(roll, float), np.asarray(heading_offset, float)
+        pitch = np.zeros_like(roll) if pitch is None else np.asarray(pitch, float)
+        camera = np.broadcast_to(body_to_world(roll, pitch, heading_offset), self._camera.shape)
+        known = np.isfinite(self._camera)
+        rotation = camera_rotation(np.where(known, self._camera, camera), camera)
+        self._camera = camera.copy()
+        self.tracker.predict(rotation)
+        shape = (self.height, self.width)
+        self.extractions = [
+            Extraction([], None, "frame lost")
+            if saliency is None
+            else extract(saliency, shape, self.tracker.gate(row))
+            for row, saliency in enumerate(maps)
+        ]
+        self.tracker.update(np.array([measurement(e.chosen) for e in self.extractions]))
+        return self._observation(roll, heading_offset)
+
+    def trajectory(self, horizon_s: float) -> np.ndarray:
+        """Where the camera will see each track's target at each of the next frames (N, K, 2):
+        :meth:`Tracker.trajectory` held inside the image, since what the camera sees of a target
+        that straddles or passes the margin lies at the margin, never beyond it."""
+        return np.clip(self.tracker.trajectory(horizon_s), -self._half, self._half)
+
+    @property
+    def in_view(self) -> np.ndarray:
+        """Encounters with a confirmed track whose centre is inside the image (N,)."""
+        uv = self.tracker.image_state()[0][:, :2] / self._half
+        return self.tracker.confirmed & (np.abs(uv).max(axis=1) <= 1.0)
+
+    def _observation(self, roll: np.ndarray, heading_offset: np.ndarray) -> np.ndarray:
+        x = self.tracker.image_state()[0]
+        seen = self.in_view
+        uv = x[:, :2] / self._half
+        reach = np.maximum(np.abs(uv).max(axis=1), 1e-12)
+        np.copyto(self._exit_uv, uv / reach[:, None], where=seen[:, None])
+        pixels = np.exp(np.where(seen, x[:, 2], 0.0))
+        looming = x[:, 5] * pixels / (1.0 + pixels)
+        observation = np.zeros((self.num, len(STATE_FEATURES)), np.float32)
+        observation[:, 0:2] = np.where(seen[:, None], uv, self._exit_uv)
+        observation[:, 2] = np.where(seen, np.log1p(pixels) / self._log_image_size, 0.0)
+        observation[:, 3:5] = np.where(seen[:, None], x[:, 3:5] / self._half, 0.0)
+        observation[:, 5] = np.where(seen, looming, 0.0)
+        observation[:, 3:6] = np.clip(observation[:, 3:6], -RATE_LIMIT, RATE_LIMIT)
+        observation[:, 6] = seen
+        observation[:, 7] = np.clip(roll / self.max_bank, -1.0, 1.0)
+        observation[:, 8] = wrap_angle(heading_offset) / np.pi
+        return observation
+
+
+class TrackedObservationEnv(gym.Wrapper):
+    """``AvoidVision-v0`` observed through detector + tracker: the ``Avoid-v0`` observation
+    (module doc); ``info`` adds the track's ``ttc_s``, ``ttc_std_s`` and ``tracked``."""
+
+    def __init__(
+        self,
+        env: gym.Env,
+        detector: SaliencyMethod,
+        config: TrackerConfig | None = None,
+    ) -> None:
+        super().__init__(env)
+        vision = env.unwrapped
+        if not isinstance(vision, AvoidVisionEnv):
+            raise TypeError(f"TrackedObservationEnv wraps AvoidVision-v0, got {type(vision)}")
+        camera = vision.config.camera
+        self.observer = TrackedObserver(
+            (camera.width, camera.height),
+            vision.config.airframe.max_bank,
+            vision.config.dt,
+            config,
+            detector,
+            hfov=camera.hfov,
+        )
+        self.observation_space = vision.task.observation_space
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        frame, info = self.env.reset(seed=seed, options=options)
+        self.observer.reset()
+        return self._observe(frame, info)
+
+    def step(self, action):
+        frame, reward, terminated, truncated, info = self.env.step(action)
+        observation, info = self._observe(frame, info)
+        return observation, reward, terminated, truncated, info
+
+    def _observe(self, frame: np.ndarray, info: dict[str, Any]) -> tuple[np.ndarray, dict]:
+        world = self.env.unwrapped.task.world
+        own = world.ownship.state
+        heading = own.yaw - world.mission_heading
+        observation = self.observer.observe([frame], own.roll, heading, own.pitch)[0]
+        ttc = self.observer.tracker.time_to_collision()
+        info = info | {
+            "tracked": bool(self.observer.in_view[0]),
+            "ttc_s": float(ttc.tau[0]),
+            "ttc_std_s": float(ttc.tau_std[0]),
+        }
+        return observation, info
+
+
+def make_tracked_env(
+    config: EnvConfig | None = None,
+    method: str = "cnn",
+    weights: Path | None = None,
+    tracker: TrackerConfig | None = None,
+    render_mode: str | None = None,
+) -> TrackedObservationEnv:
+    """``AvoidVision-v0`` with the detector ``method`` (``make_method``) and the tracker."""
+    env = AvoidVisionEnv(config, render_mode)
+    return TrackedObservationEnv(env, make_method(method, weights), tracker)

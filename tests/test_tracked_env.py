@@ -1,0 +1,91 @@
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from skydodge.control.baselines import load_policy
+from skydodge.envs.avoid import AvoidVisionEnv, EnvConfig
+from skydodge.perception.saliency import make_method
+from skydodge.perception.tracked import TrackedObservationEnv, TrackedObserver
+from skydodge.perception.tracker import TrackerConfig
+
+WIDTH, HEIGHT, MAX_BANK = 80, 60, 0.6
+POLICY = Path(__file__).parents[1] / "models" / "rbf_ac_policy.npz"
+
+
+def square(column: int, row: int, side: int = 4) -> np.ndarray:
+    saliency = np.zeros((HEIGHT, WIDTH), np.float32)
+    saliency[row : row + side, column : column + side] = 1.0
+    return saliency
+
+
+def test_the_observation_is_avoid_v0_s_features_from_the_track():
+    config = TrackerConfig(confirm_hits=3, confirm_window=3)
+    observer = TrackedObserver((WIDTH, HEIGHT), MAX_BANK, 0.1, config)
+    first = observer.observe_maps([square(50, 20)], [0.3], [np.pi / 2])
+    # Not confirmed yet: out of view, nothing seen so far (the centre), bank and heading known.
+    np.testing.assert_allclose(first[0], [0, 0, 0, 0, 0, 0, 0, 0.5, 0.5], atol=1e-6)
+    for _ in range(2):  # the same attitude: a camera that turned would see the blob move
+        observation = observer.observe_maps([square(50, 20)], [0.3], [np.pi / 2])[0]
+    u, v = 52 - WIDTH / 2, 22 - HEIGHT / 2
+    expected_size = np.log1p(16) / np.log1p(WIDTH * HEIGHT)
+    np.testing.assert_allclose(observation[:3], [u / 40, v / 30, expected_size], rtol=1e-5)
+    assert observation[6] == 1.0 and observation.dtype == np.float32
+
+
+def test_a_target_leaving_the_image_gives_the_goal_state_at_the_margin():
+    observer = TrackedObserver((WIDTH, HEIGHT), MAX_BANK, 0.1, TrackerConfig(max_coast=20))
+    for column in range(40, 77, 3):  # moving right at 30 px/s
+        observer.observe_maps([square(column, 28)], [0.0], [0.0])
+    for _ in range(10):  # gone: the track coasts out of the image
+        observation = observer.observe_maps([np.zeros((HEIGHT, WIDTH), np.float32)], [0], [0])
+    assert observation[0, 6] == 0.0 and observation[0, 0] == pytest.approx(1.0)
+    assert observation[0, 2] == 0.0 and np.all(observation[0, 3:6] == 0.0)
+
+
+def test_the_wrapper_flies_avoid_vision_on_the_tracked_state_with_the_shipped_policy():
+    env = TrackedObservationEnv(
+        AvoidVisionEnv(EnvConfig(suite="smoke")), make_method("tophat"), TrackerConfig()
+    )
+    policy = load_policy(str(POLICY))
+    policy.reset(1)
+    observation, info = env.reset(seed=0, options={"index": 0})
+    assert env.observation_space.shape == (9,) and "ttc_s" in info
+    for _ in range(20):
+        assert env.observation_space.contains(observation)
+        action = policy.act(observation[None])[0]
+        observation, reward, *_, info = env.step(action)
+        assert np.isfinite(reward) and {"tracked", "ttc_std_s", "range_m"} <= info.keys()
+    env.close()
+
+
+def test_the_wrapper_refuses_an_env_that_gives_no_frames():
+    from skydodge.envs.avoid import AvoidEnv
+
+    with pytest.raises(TypeError, match="wraps AvoidVision-v0"):
+        TrackedObservationEnv(AvoidEnv(), make_method("tophat"))
+
+
+def test_track_cli_writes_the_figures_and_a_video(tmp_path):
+    from typer.testing import CliRunner
+
+    from skydodge.cli import app
+    from skydodge.sim.encounters import CPA, EncounterSuite, OwnshipInit, save_suite, spec_from_cpa
+    from skydodge.sim.intruders import IntruderKind
+
+    cpa = CPA(time_s=4.0, horizontal_miss_m=20.0, vertical_miss_m=0.0, relative_heading_deg=180)
+    spec = spec_from_cpa("short", OwnshipInit(), IntruderKind.FIXED_WING, 30.0, cpa, 1.0)
+    suite = tmp_path / "suite.json"
+    save_suite(EncounterSuite(name="short", encounters=[spec]), suite)
+    runner, out = CliRunner(), tmp_path / "track.json"
+    args = ["track", "eval", "--suite", str(suite), "--method", "truth-noise", "--json", str(out)]
+    result = runner.invoke(app, args)
+    assert result.exit_code == 0, result.output
+    keys = ("track_held", "pred_rmse_px", "pred_rmse_hold_px", "pred_rmse_drop30_px")
+    keys += ("ttc_rel_err_median", "false_tracks_per_min")
+    figures = json.loads(out.read_text())
+    assert set(keys) <= figures.keys() and figures["frames"] == 51
+    video = tmp_path / "track.mp4"
+    args = ["track", "run", "--suite", str(suite), "--method", "truth-noise", "--out", str(video)]
+    assert runner.invoke(app, args).exit_code == 0 and video.stat().st_size > 0
