@@ -1,0 +1,124 @@
+"""``skydodge eval``: an agent over an encounter suite, with the detect-and-avoid figures.
+
+Heavy imports (the envs, the agents, Ray) happen inside the command, so that ``skydodge --help``
+stays fast.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from enum import StrEnum
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from skydodge.config import atomic_write_text
+
+console = Console()
+
+
+class AgentChoice(StrEnum):
+    VISION = "vision"
+    ORACLE = "oracle"
+    SB3 = "sb3"
+    GEOMETRIC = "geometric"
+    PILOT = "pilot"
+    NONE = "none"
+
+
+class BackendChoice(StrEnum):
+    LOCAL = "local"
+    RAY = "ray"
+
+
+def eval_command(
+    suite: Annotated[
+        str,
+        typer.Option(
+            help="Shipped suite, suite file, or mc:N[:SEED] (N Monte Carlo encounters, half "
+            "colliding, every intruder type; seed 9001 unless given)."
+        ),
+    ],
+    agent: Annotated[AgentChoice, typer.Option(help="Who flies.")],
+    json_out: Annotated[
+        Path,
+        typer.Option(
+            "--json", help="Figures (.json); the per-encounter records go beside it (.jsonl)."
+        ),
+    ],
+    policy: Annotated[
+        str | None,
+        typer.Option(help="Policy file for vision, oracle (default: the shipped one) or sb3."),
+    ] = None,
+    detector: Annotated[
+        str | None,
+        typer.Option(help="Detector weights for vision (.pt or .onnx; default: the shipped CNN)."),
+    ] = None,
+    backend: Annotated[BackendChoice, typer.Option(help="Where the encounters fly.")] = (
+        BackendChoice.LOCAL
+    ),
+    workers: Annotated[
+        int | None, typer.Option(min=1, help="Processes (local) or CPUs (Ray); default: all.")
+    ] = None,
+    chunk: Annotated[int, typer.Option(min=1, help="Encounters flown together in a batch.")] = 100,
+    config: Annotated[
+        Path | None, typer.Option(help="TOML file with an [EnvConfig] (camera, airframe …).")
+    ] = None,
+    fresh: Annotated[
+        bool, typer.Option(help="Start over instead of resuming the records beside --json.")
+    ] = False,
+) -> None:
+    """Fly an agent over a suite: NMAC rate, risk ratio, induced NMACs, success, miss distance.
+
+    Records are saved as they come; running the same command again resumes an interrupted run.
+    The results are the same, bit for bit, whatever the backend and the number of workers.
+    """
+    from skydodge.config import load_toml, validate
+    from skydodge.envs.avoid import EnvConfig
+    from skydodge.eval.metrics import summarise
+    from skydodge.eval.runner import RunConfig, resolve_eval_suite, run_suite
+
+    env = load_toml(EnvConfig, config) if config else EnvConfig()
+    run = validate(
+        RunConfig,
+        {
+            "agent": {"name": agent.value, "policy": policy, "detector": detector},
+            "env": env,
+            "chunk": chunk,
+        },
+        "command-line options",
+    )
+    encounters = resolve_eval_suite(suite)
+    records = json_out.with_suffix(".jsonl")
+    done = run_suite(
+        encounters,
+        run,
+        results=records,
+        backend=backend.value,
+        workers=workers or os.cpu_count() or 1,
+        fresh=fresh,
+        progress=True,
+    )
+    for notice in done.notices:
+        console.print(f"[yellow]note:[/] {notice}")
+    summary = {
+        "suite": suite,
+        "agent": agent.value,
+        "policy": str(run.agent.policy_path) if run.agent.policy_path else None,
+        "results": str(records),
+        **summarise(done.results),
+        "encounters_flown": done.flown,
+        "encounters_per_s": done.encounters_per_s,
+        "timing_ms_per_frame": done.timing_ms,
+    }
+    table = Table(title=f"{agent.value} on {suite}", show_header=False)
+    for key, value in summary.items():
+        if not isinstance(value, dict):
+            table.add_row(key, f"{value:.4g}" if isinstance(value, float) else str(value))
+    console.print(table)
+    atomic_write_text(json_out, json.dumps(summary, indent=2))
+    console.print(f"wrote {json_out} and {records}")

@@ -1,0 +1,477 @@
+"""An agent flown over an encounter suite, on a local process pool or on Ray, resumably.
+
+How a suite is flown
+    The suite is cut into *chunks* of ``chunk`` consecutive encounters (the last one shorter).
+    Each chunk is one task: its encounters are flown together, in one batched
+    :class:`~skydodge.envs.avoid.AvoidTask`, by the agent and then unequipped (the reference that
+    decides which encounters are colliding, ``metrics.py``). The episode does not stop at an
+    NMAC (``terminate_on_nmac=False``) so that the true miss distance is measured.
+
+Why results are the same on every backend
+    The chunk layout is part of the run's configuration; the backend and the number of workers
+    decide only *who* flies a chunk, never what is in it. This matters to the last bit: NumPy's
+    SIMD ``exp``/``log`` may round an element differently for its position in an array, so the
+    same encounter in another batch can differ by 1e-11 m. Randomness is per encounter: from the
+    suite's seed and the encounter's index come the agent's seed (``Agent.reset``) and the
+    camera's noise stream, so an encounter's noise does not depend on its chunk either. The
+    local pool and Ray therefore give byte-identical records (tested), and ``--chunk 1``
+    reproduces an encounter flown alone exactly.
+
+Vision agents
+    For an agent that ``needs_frames`` the runner renders every encounter's camera frame at
+    every step (``sim/render.py``, the env's render settings and scenery seed) and passes the
+    frames and the ownship attitude instead of the true state.
+
+Results file (JSON lines)
+    A header line (suite, agent and a fingerprint of everything that decides the results: the
+    suite's content, the agent and its policy file's bytes, the env config, the chunk size),
+    then one line per encounter as its chunk finishes: ``{"result": {...}, "timing_ms": {...}}``
+    (written, flushed and fsynced per chunk; ``timing_ms`` is the chunk's time per
+    encounter-frame in each stage and is the one part that is not reproducible). A later run
+    with the same file skips the encounters already in it; a truncated last line (a write that
+    was cut off) is dropped and its encounter flown again; a file from another run is refused.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import multiprocessing
+import os
+import time
+from collections.abc import Callable, Iterator
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+from pydantic import Field, model_validator
+from rich.progress import Progress
+
+from skydodge.config import StrictModel, atomic_write_text
+from skydodge.envs.avoid import AvoidTask, EnvConfig
+from skydodge.eval import EvalError
+from skydodge.eval.metrics import EncounterResult
+from skydodge.geometry import wrap_angle
+from skydodge.pipeline import Agent, AgentSpec, Sensed, make_agent
+from skydodge.sim.camera import PinholeCamera
+from skydodge.sim.encounters import EncounterSpec, EncounterSuite, generate_suite, resolve_suite
+
+EVAL_SEED = 9001  # reserved for the evaluation Monte Carlo suites (data/suites/README.md)
+MANOEUVRE_DEG = 5.0  # a heading command this far off the mission heading is a manoeuvre
+FORMAT = 1
+Backend = Literal["local", "ray"]
+
+
+class RunConfig(StrictModel):
+    """Everything that decides an evaluation's results (and nothing that does not: the backend
+    and the number of workers are left out on purpose)."""
+
+    agent: AgentSpec
+    env: EnvConfig = Field(default_factory=EnvConfig)
+    chunk: int = Field(100, ge=1, description="encounters flown together in one batch")
+
+    @model_validator(mode="after")
+    def _jsbsim_flies_alone(self) -> RunConfig:
+        if self.env.backend == "jsbsim" and self.chunk != 1:
+            raise ValueError("the JSBSim backend flies one encounter at a time: set chunk = 1")
+        return self
+
+
+@dataclass
+class Run:
+    """An evaluation's per-encounter records (in suite order) and what this session did."""
+
+    results: list[EncounterResult]
+    timing_ms: dict[str, float]  # mean time per encounter-frame in each stage, over the suite
+    flown: int  # encounters flown in this session (the others were in the results file)
+    seconds: float  # wall time of this session's flying
+    notices: list[str] = field(default_factory=list)  # e.g. a truncated line that was dropped
+
+    @property
+    def encounters_per_s(self) -> float | None:
+        return self.flown / self.seconds if self.flown and self.seconds > 0 else None
+
+
+# ------------------------------------------------------------------------------------ suites
+def resolve_eval_suite(name: str) -> EncounterSuite:
+    """A shipped suite, a suite file, or ``mc:N`` / ``mc:N:SEED``: N Monte Carlo encounters,
+    half of them colliding, every intruder type, drawn with the reserved seed 9001 (or SEED)."""
+    if not name.startswith("mc:"):
+        return resolve_suite(name)
+    parts = name.split(":")[1:]
+    try:
+        count, seed = int(parts[0]), int(parts[1]) if len(parts) == 2 else EVAL_SEED
+    except (ValueError, IndexError):
+        count = seed = 0
+    if len(parts) > 2 or count < 1:
+        raise EvalError(f"suite {name!r}: a Monte Carlo suite is mc:N or mc:N:SEED with N ≥ 1")
+    return generate_suite("mc", count, seed)
+
+
+def encounter_seeds(suite_seed: int, index: int) -> tuple[int, int]:
+    """The agent's seed and the camera noise's seed of encounter ``index``."""
+    agent, sensor = np.random.SeedSequence([suite_seed, index]).generate_state(2, np.uint64)
+    return int(agent), int(sensor)
+
+
+# ------------------------------------------------------------------------------------ flying
+@dataclass
+class Flight:
+    """Per-encounter arrays of one batch's flight, and its time in each stage (s)."""
+
+    outcome: list[str]
+    nmac: np.ndarray
+    collision: np.ndarray
+    min_horizontal: np.ndarray
+    min_vertical: np.ndarray
+    min_separation: np.ndarray
+    first_detection: np.ndarray  # NaN: never
+    first_detection_range: np.ndarray
+    manoeuvre_onset: np.ndarray
+    path_deviation: np.ndarray
+    duration: np.ndarray
+    stage_s: dict[str, float]
+    encounter_frames: int  # frames the agent answered, summed over the encounters
+
+
+def fly(
+    agent: Agent,
+    specs: list[EncounterSpec],
+    seeds: list[tuple[int, int]],
+    config: EnvConfig,
+    renderer=None,
+) -> Flight:
+    """Fly ``specs`` together with ``agent`` until each has ended (the goal or its scheduled
+    end); renders camera frames when ``renderer`` is given (needed if the agent needs them)."""
+    if agent.needs_frames and renderer is None:
+        raise EvalError("this agent needs camera frames: give fly() a renderer")
+    config = config.model_copy(update={"terminate_on_nmac": False, "suite": None})
+    num = len(specs)
+    task = AvoidTask(config, num)
+    observation = task.reset(specs)
+    world = task.world
+    agent.reset([agent_seed for agent_seed, _ in seeds])
+    sensors = [np.random.default_rng(sensor_seed) for _, sensor_seed in seeds]
+    start = world.ownship.state.position[:, :2].copy()
+    across = np.column_stack([-np.sin(world.mission_heading), np.cos(world.mission_heading)])
+    frames = None
+    if renderer is not None:
+        frames = np.zeros((num, config.camera.height, config.camera.width, 3), np.uint8)
+    done, goal = np.zeros((2, num), bool)
+    first_detection, first_range, onset = np.full((3, num), np.nan)
+    deviation, duration = np.zeros((2, num))
+    ends = {name: np.zeros(num) for name in ("horizontal", "vertical", "separation")}
+    nmac, collision = np.zeros((2, num), bool)
+    render_s, steps = 0.0, 0
+    while not done.all():
+        if frames is not None:
+            began = time.perf_counter()
+            scenes = world.scenes()
+            for row in np.flatnonzero(~done):
+                renderer.reseed(sensors[row])  # this encounter's own noise stream, continued
+                frames[row] = renderer.render(scenes[row])[0]
+            render_s += time.perf_counter() - began
+        own = world.ownship.state
+        attitude = np.column_stack(
+            [own.roll, own.pitch, wrap_angle(own.yaw - world.mission_heading)]
+        )
+        sensed = (
+            Sensed(attitude, frames=frames)
+            if agent.needs_frames
+            else Sensed(attitude, state=observation)
+        )
+        decision = agent.act(sensed)
+        seen = decision.detected & ~done & np.isnan(first_detection)
+        first_detection[seen], first_range[seen] = world.time[seen], world.obstacle.range_m[seen]
+        offset_deg = np.abs(np.clip(decision.action[:, 0], -1, 1)) * config.max_heading_change_deg
+        turning = (offset_deg >= MANOEUVRE_DEG) & ~done & np.isnan(onset)
+        onset[turning] = world.time[turning]
+
+        observation, _, terminated, truncated, reached = task.step(decision.action)
+        steps += 1
+        position = world.ownship.state.position[:, :2]
+        cross_track = np.abs(np.einsum("nd,nd->n", position - start, across))
+        deviation = np.where(done, deviation, np.maximum(deviation, cross_track))
+        ended = (terminated | truncated) & ~done
+        goal[ended], duration[ended] = reached[ended], world.time[ended]
+        nmac[ended], collision[ended] = world.nmac[ended], world.collision[ended]
+        ends["horizontal"][ended] = world.min_horizontal[ended]
+        ends["vertical"][ended] = world.min_vertical[ended]
+        ends["separation"][ended] = world.min_separation[ended]
+        done |= ended
+    outcome = np.where(
+        collision, "collision", np.where(nmac, "nmac", np.where(goal, "goal", "clear"))
+    )
+    return Flight(
+        outcome=outcome.tolist(),
+        nmac=nmac | collision,
+        collision=collision,
+        min_horizontal=ends["horizontal"],
+        min_vertical=ends["vertical"],
+        min_separation=ends["separation"],
+        first_detection=first_detection,
+        first_detection_range=first_range,
+        manoeuvre_onset=onset,
+        path_deviation=deviation,
+        duration=duration,
+        stage_s=agent.timings() | ({"render": render_s} if frames is not None else {}),
+        encounter_frames=steps * num,
+    )
+
+
+def optional(value: float) -> float | None:
+    return None if np.isnan(value) else float(value)
+
+
+_built: dict[str, tuple[Agent, object]] = {}  # per worker process: agents and renderers
+
+
+def agent_and_renderer(run: RunConfig) -> tuple[Agent, object]:
+    """This process's agent (and renderer, for a vision agent), built once: loading a policy
+    and building the renderer's textures cost more than flying a chunk of a cheap agent."""
+    key = run.model_dump_json()
+    if key not in _built:
+        agent, renderer = make_agent(run.agent), None
+        if agent.needs_frames:
+            from skydodge.sim.render import Renderer
+
+            camera = PinholeCamera(run.env.camera)
+            renderer = Renderer(camera, run.env.render, run.env.scenery_seed)
+        _built[key] = agent, renderer
+    return _built[key]
+
+
+def fly_chunk(
+    indices: list[int], specs: list[EncounterSpec], suite_seed: int, run: RunConfig
+) -> list[dict]:
+    """One task: fly a chunk of encounters with the agent and unequipped; its results-file
+    lines. A module-level function so that process pools and Ray can ship it by name."""
+    agent, renderer = agent_and_renderer(run)
+    seeds = [encounter_seeds(suite_seed, index) for index in indices]
+    flight = fly(agent, specs, seeds, run.env, renderer)
+    reference = flight
+    if run.agent.name != "none":
+        reference = fly(make_agent(AgentSpec(name="none")), specs, seeds, run.env)
+    timing_ms = {
+        stage: 1000.0 * seconds / flight.encounter_frames
+        for stage, seconds in flight.stage_s.items()
+    }
+    lines = []
+    for row, (index, spec) in enumerate(zip(indices, specs, strict=True)):
+        result = EncounterResult(
+            index=index,
+            name=spec.name,
+            intruder=spec.intruder.kind.value,
+            geometry=spec.cpa.geometry.value,
+            outcome=flight.outcome[row],
+            nmac=bool(flight.nmac[row]),
+            collision=bool(flight.collision[row]),
+            min_horizontal_m=float(flight.min_horizontal[row]),
+            min_vertical_m=float(flight.min_vertical[row]),
+            min_separation_m=float(flight.min_separation[row]),
+            first_detection_s=optional(flight.first_detection[row]),
+            first_detection_range_m=optional(flight.first_detection_range[row]),
+            manoeuvre_onset_s=optional(flight.manoeuvre_onset[row]),
+            path_deviation_m=float(flight.path_deviation[row]),
+            duration_s=float(flight.duration[row]),
+            nmac_unequipped=bool(reference.nmac[row]),
+            min_separation_unequipped_m=float(reference.min_separation[row]),
+        )
+        lines.append({"result": result.model_dump(mode="json"), "timing_ms": timing_ms})
+    return lines
+
+
+# ------------------------------------------------------------------------------ results file
+def fingerprint(suite: EncounterSuite, run: RunConfig) -> str:
+    """SHA-256 of everything that decides the results, the policy file's bytes included."""
+    policy = run.agent.policy_path
+    content = {
+        "format": FORMAT,
+        "suite": suite.model_dump(mode="json"),
+        "run": run.model_dump(mode="json"),
+        "policy_sha256": hashlib.sha256(policy.read_bytes()).hexdigest() if policy else None,
+        "detector_sha256": _detector_sha256(run.agent),
+    }
+    return hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()
+
+
+def _detector_sha256(agent: AgentSpec) -> str | None:
+    """The vision agent's detector weights, by content (the shipped ones when none is named)."""
+    if agent.name != "vision":
+        return None
+    from skydodge.perception.saliency import default_weights
+
+    weights = Path(agent.detector) if agent.detector else default_weights("cnn")
+    return hashlib.sha256(weights.read_bytes()).hexdigest()
+
+
+def read_results(path: Path, header: dict, count: int) -> tuple[dict[int, dict], list[str]]:
+    """The lines already in ``path`` by encounter index, after checking that the file belongs
+    to this run. A last line without its newline is a write that was cut off: it is cut off the
+    file too (and reported), and its encounter flown again."""
+    data = path.read_bytes()
+    complete = data.rfind(b"\n") + 1
+    lines = data[:complete].splitlines()
+    try:
+        found = json.loads(lines[0]) if lines else None
+    except ValueError:
+        found = None
+    if not isinstance(found, dict) or found.get("fingerprint") != header["fingerprint"]:
+        what = (
+            f"suite {found.get('suite')!r}, agent {found.get('agent')!r}"
+            if isinstance(found, dict)
+            else "no skydodge eval header"
+        )
+        raise EvalError(
+            f"{path} holds the results of another evaluation ({what}; suite, agent, policy, "
+            "config or chunk differ): delete it, pass --fresh, or write to another --json"
+        )
+    done: dict[int, dict] = {}
+    for number, raw in enumerate(lines[1:], start=2):
+        try:
+            line = json.loads(raw)
+            index = EncounterResult.model_validate(line["result"]).index
+        except (ValueError, KeyError, TypeError):
+            raise EvalError(
+                f"{path}, line {number}: not a result line; the file is corrupt"
+            ) from None
+        if not 0 <= index < count or index in done:
+            raise EvalError(f"{path}, line {number}: encounter index {index} is out of place")
+        done[index] = line
+    notices = []
+    if complete < len(data):
+        os.truncate(path, complete)
+        notices.append(
+            f"{path}: dropped a truncated last line (an interrupted write); "
+            "its encounter is flown again"
+        )
+    return done, notices
+
+
+def append_lines(path: Path, lines: list[dict]) -> None:
+    """Append one chunk's lines durably: a crash loses at most the chunk being written."""
+    with path.open("a", encoding="utf-8") as file:
+        file.write("".join(json.dumps(line) + "\n" for line in lines))
+        file.flush()
+        os.fsync(file.fileno())
+
+
+# ---------------------------------------------------------------------------------- backends
+Task = tuple[list[int], list[EncounterSpec], int, RunConfig]
+
+
+def run_local(tasks: list[Task], workers: int) -> Iterator[list[dict]]:
+    """Chunks in this process (one worker) or a pool of fresh ``spawn`` processes."""
+    if workers == 1:
+        for task in tasks:
+            yield fly_chunk(*task)
+        return
+    context = multiprocessing.get_context("spawn")  # no fork: the renderer and torch hold threads
+    with ProcessPoolExecutor(workers, mp_context=context) as pool:
+        futures = [pool.submit(fly_chunk, *task) for task in tasks]
+        for future in as_completed(futures):
+            yield future.result()
+
+
+def run_ray(tasks: list[Task], workers: int) -> Iterator[list[dict]]:
+    """Chunks as Ray tasks: on the cluster at ``RAY_ADDRESS`` if set, else on a local Ray
+    instance of ``workers`` CPUs (started here and shut down after)."""
+    try:
+        import ray
+    except ImportError:
+        raise EvalError(
+            "the Ray backend needs Ray: pip install 'skydodge[ray]' (or --backend local)"
+        ) from None
+    started = not ray.is_initialized()
+    if started and os.environ.get("RAY_ADDRESS"):
+        ray.init()
+    elif started:
+        # A busy 2-core machine can take longer than Ray's default to register the raylet.
+        os.environ.setdefault("RAY_raylet_start_wait_time_s", "120")
+        ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+    try:
+        remote = ray.remote(fly_chunk)
+        pending = [remote.remote(*task) for task in tasks]
+        while pending:
+            ready, pending = ray.wait(pending, num_returns=1)
+            yield ray.get(ready[0])
+    finally:
+        if started:
+            ray.shutdown()
+
+
+BACKENDS: dict[str, Callable[[list[Task], int], Iterator[list[dict]]]] = {
+    "local": run_local,
+    "ray": run_ray,
+}
+
+
+# ------------------------------------------------------------------------------------ runner
+def run_suite(
+    suite: EncounterSuite,
+    run: RunConfig,
+    results: Path | None = None,
+    backend: Backend = "local",
+    workers: int = 1,
+    fresh: bool = False,
+    progress: bool = False,
+) -> Run:
+    """Fly ``run.agent`` over ``suite`` (module docstring). With ``results`` the records go to
+    that JSON-lines file as they come, and a file left by an interrupted run is resumed
+    (``fresh`` starts it over)."""
+    if backend not in BACKENDS:
+        raise EvalError(f"unknown backend {backend!r}: not one of {', '.join(BACKENDS)}")
+    if workers < 1:
+        raise EvalError(f"workers must be at least 1, got {workers}")
+    policy = run.agent.policy_path
+    if policy is not None and not policy.is_file():  # say so here, not from every worker
+        raise EvalError(f"policy file not found: {policy}")
+    count = len(suite)
+    header = {
+        "skydodge_eval": FORMAT,
+        "suite": suite.name,
+        "agent": run.agent.name,
+        "policy": run.agent.policy,
+        "encounters": count,
+        "chunk": run.chunk,
+        "fingerprint": fingerprint(suite, run),
+    }
+    done: dict[int, dict] = {}
+    notices: list[str] = []
+    if results is not None:
+        if results.exists() and not fresh:
+            done, notices = read_results(results, header, count)
+        else:
+            atomic_write_text(results, json.dumps(header) + "\n")
+    suite_seed = suite.seed or 0
+    tasks: list[Task] = []
+    for first in range(0, count, run.chunk):
+        indices = list(range(first, min(first + run.chunk, count)))
+        if any(index not in done for index in indices):
+            tasks.append((indices, suite.encounters[first : indices[-1] + 1], suite_seed, run))
+    flown, began = 0, time.perf_counter()
+    with Progress(transient=True, disable=not progress) as bar:
+        label = f"{run.agent.name} on {suite.name}"
+        bar_task = bar.add_task(label, total=count, completed=len(done))
+        for lines in BACKENDS[backend](tasks, workers):
+            new = [line for line in lines if line["result"]["index"] not in done]
+            if results is not None:
+                append_lines(results, new)
+            done.update((line["result"]["index"], line) for line in new)
+            flown += len(new)
+            bar.advance(bar_task, len(new))
+    seconds = time.perf_counter() - began
+    lines = [done[index] for index in range(count)]
+    stages = sorted({stage for line in lines for stage in line["timing_ms"]})
+    return Run(
+        results=[EncounterResult.model_validate(line["result"]) for line in lines],
+        timing_ms={
+            stage: float(np.mean([line["timing_ms"].get(stage, 0.0) for line in lines]))
+            for stage in stages
+        },
+        flown=flown,
+        seconds=seconds,
+        notices=notices,
+    )

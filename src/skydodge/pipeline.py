@@ -1,0 +1,258 @@
+"""The agents that fly an encounter, and the one interface they share.
+
+An agent flies a batch of encounters and answers every camera frame with an action
+``a ∈ [−1, 1]²`` per encounter (``envs/avoid.py`` maps it to ``(ψ_ref, φ_ref)``). What it is
+given each frame is a :class:`Sensed`, and what it is given depends on what it is:
+
+* an agent that ``needs_frames`` (the vision agent) gets the rendered camera frames and the
+  ownship's attitude — what the UAV's camera and its IMU tell it — and never the truth;
+* every other agent gets the true ``Avoid-v0`` observation (9 features) of each encounter.
+
+It answers with a :class:`Decision`: the actions, and whether it sees the obstacle in this frame
+(the runner's *first detection*). The agents:
+
+=============  ===============================================================================
+``vision``     camera frame → CNN detector → obstacle state → Kalman tracker → shipped policy
+``oracle``     the true obstacle state → the shipped policy (``models/rbf_ac_policy.npz``):
+               what the vision agent would fly with perfect perception
+``sb3``        the true obstacle state → a trained Stable-Baselines3 policy (``.zip``)
+``geometric``  the geometric rule on the true state (``control/baselines.py``)
+``pilot``      the scripted careful pilot: reaction delay, shaking hands (``control/pilots.py``)
+``none``       unequipped: straight on, sees nothing
+=============  ===============================================================================
+
+``oracle`` and ``vision`` take any policy file in place of the shipped one.
+
+Two rules keep an evaluation reproducible whatever machine or batch flies an encounter. An
+agent's randomness (the pilot's draws) comes from the seed that :meth:`Agent.reset` gives each
+encounter, never from a stream shared by the batch; and the rows of a batch never mix (row ``i``
+of the action depends only on row ``i`` of what was sensed, now and before).
+
+Each agent accounts the time spent in each of its stages since its last reset
+(:meth:`Agent.timings`: the detector, the tracker and the policy for the vision agent, the policy
+for the others), so that the runner can report where a control loop's time goes.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal, Protocol, get_args
+
+import numpy as np
+from pydantic import model_validator
+
+from skydodge.config import StrictModel
+from skydodge.control.baselines import Unequipped, geometric_rule, load_policy
+from skydodge.control.pilots import PilotConfig, Policy, ScriptedPilot
+from skydodge.envs.avoid import STATE_FEATURES, EnvConfig
+from skydodge.perception.saliency import SaliencyMethod, make_method
+from skydodge.perception.tracked import TrackedObserver
+from skydodge.shipped import POLICY, shipped
+
+VISIBLE = STATE_FEATURES.index("visible")
+AgentName = Literal["vision", "oracle", "sb3", "geometric", "pilot", "none"]
+AGENTS: tuple[str, ...] = get_args(AgentName)
+
+
+@dataclass(frozen=True)
+class Sensed:
+    """What the agents of N encounters are given at one frame."""
+
+    attitude: np.ndarray  # (N, 3) ownship roll, pitch, heading − mission heading (rad): the IMU
+    state: np.ndarray | None = None  # (N, 9) true Avoid-v0 observation; None for vision agents
+    frames: np.ndarray | None = None  # (N, H, W, 3) uint8 camera frames; only for vision agents
+
+
+@dataclass(frozen=True)
+class Decision:
+    """What the agents of N encounters do at one frame."""
+
+    action: np.ndarray  # (N, 2) in [−1, 1]²
+    detected: np.ndarray  # (N,) bool: the agent sees the obstacle in this frame
+
+
+class Agent(Protocol):
+    """Anything that flies a batch of encounters (module docstring)."""
+
+    needs_frames: bool  # True: act() gets camera frames and attitude, never the true state
+
+    def reset(self, seeds: Sequence[int]) -> None:
+        """Start ``len(seeds)`` encounters; row ``i``'s randomness comes from ``seeds[i]``."""
+
+    def act(self, sensed: Sensed) -> Decision:
+        """The decisions for one frame of every encounter of the batch."""
+
+    def timings(self) -> dict[str, float]:
+        """Seconds spent in each stage (``"policy"``, ``"detector"`` …) since :meth:`reset`."""
+
+
+class StateAgent:
+    """A control policy on the true ``Avoid-v0`` observation.
+
+    ``sees=False`` is the unequipped aircraft: it has no sensor, so it never detects.
+    """
+
+    needs_frames = False
+
+    def __init__(self, policy: Policy, sees: bool = True) -> None:
+        self.policy = policy
+        self.sees = sees
+        self._policy_s = 0.0
+
+    def reset(self, seeds: Sequence[int]) -> None:
+        self.policy.reset(len(seeds))
+        self._policy_s = 0.0
+
+    def act(self, sensed: Sensed) -> Decision:
+        start = time.perf_counter()
+        action = np.asarray(self.policy.act(sensed.state), dtype=float)
+        self._policy_s += time.perf_counter() - start
+        detected = sensed.state[:, VISIBLE] > 0.5 if self.sees else np.zeros(len(action), bool)
+        return Decision(action, detected)
+
+    def timings(self) -> dict[str, float]:
+        return {"policy": self._policy_s}
+
+
+class PilotBatch:
+    """Scripted pilots flying one encounter each, behind the batched :class:`Policy` interface."""
+
+    def __init__(self, pilots: list[ScriptedPilot]) -> None:
+        self.pilots = pilots
+
+    def reset(self, num: int) -> None:
+        pass  # the pilots are made fresh for each batch (PilotAgent.reset)
+
+    def act(self, observation: np.ndarray) -> np.ndarray:
+        rows = zip(self.pilots, observation, strict=True)
+        return np.concatenate([pilot.act(row[None]) for pilot, row in rows])
+
+
+class PilotAgent(StateAgent):
+    """The scripted pilot, each encounter with its own reaction delay, choices and hand noise.
+
+    :class:`ScriptedPilot` draws all of these from one generator shared by its batch, which
+    would make an encounter's flight depend on which encounters share its batch; here each
+    encounter has a pilot of its own, seeded by the encounter.
+    """
+
+    def __init__(self, config: PilotConfig | None = None) -> None:
+        self.config = config or PilotConfig()
+        super().__init__(PilotBatch([]))
+
+    def reset(self, seeds: Sequence[int]) -> None:
+        self.policy = PilotBatch([ScriptedPilot(self.config, seed) for seed in seeds])
+        super().reset(seeds)
+
+
+class Observer(Protocol):
+    """Camera frames and ownship attitude in, the ``Avoid-v0`` observation out: the detector
+    and the tracker of N encounters (``perception/``)."""
+
+    def reset(self, seeds: Sequence[int]) -> None: ...
+
+    def observe(self, frames: np.ndarray, attitude: np.ndarray) -> np.ndarray:
+        """(N, H, W, 3) uint8 frames and (N, 3) attitudes (:class:`Sensed`) → (N, 9)."""
+
+    def timings(self) -> dict[str, float]:
+        """Seconds per stage (``"detector"``, ``"tracker"``) since :meth:`reset`."""
+
+
+class VisionAgent:
+    """The closed loop through the camera: an :class:`Observer` (detector + tracker) estimates
+    the obstacle state from the frames, and a policy trained on the true state flies on it."""
+
+    needs_frames = True
+
+    def __init__(self, observer: Observer, policy: Policy) -> None:
+        self.observer = observer
+        self.policy = StateAgent(policy)
+
+    def reset(self, seeds: Sequence[int]) -> None:
+        self.observer.reset(seeds)
+        self.policy.reset(seeds)
+
+    def act(self, sensed: Sensed) -> Decision:
+        estimate = self.observer.observe(sensed.frames, sensed.attitude)
+        return self.policy.act(Sensed(sensed.attitude, state=estimate))
+
+    def timings(self) -> dict[str, float]:
+        return self.observer.timings() | self.policy.timings()
+
+
+class CameraObserver:
+    """The vision agent's :class:`Observer`: the saliency detector, then the Kalman tracker
+    (``perception/tracked.py``) turning its maps and the attitude into the observation."""
+
+    def __init__(self, detector: SaliencyMethod, config: EnvConfig | None = None) -> None:
+        self.detector = detector
+        self.config = config or EnvConfig()
+        self._tracked: TrackedObserver | None = None
+        self._seconds = {"detector": 0.0, "tracker": 0.0}
+
+    def reset(self, seeds: Sequence[int]) -> None:
+        camera, config = self.config.camera, self.config
+        self._tracked = TrackedObserver(
+            (camera.width, camera.height),
+            config.airframe.max_bank,
+            config.dt,
+            num=len(seeds),
+            hfov=camera.hfov,
+        )
+        self._seconds = {"detector": 0.0, "tracker": 0.0}
+
+    def observe(self, frames: np.ndarray, attitude: np.ndarray) -> np.ndarray:
+        start = time.perf_counter()
+        maps = self.detector.predict_batch(list(frames))
+        middle = time.perf_counter()
+        roll, pitch, heading = attitude.T
+        observation = self._tracked.observe_maps(maps, roll, heading, pitch)
+        self._seconds["detector"] += middle - start
+        self._seconds["tracker"] += time.perf_counter() - middle
+        return observation
+
+    def timings(self) -> dict[str, float]:
+        return dict(self._seconds)
+
+
+class AgentSpec(StrictModel):
+    """Which agent to fly: a name and, for the agents that take one, a policy file. It is data
+    (picklable, hashable into a run's fingerprint), so each worker builds its own agent."""
+
+    name: AgentName
+    policy: str | None = None
+    detector: str | None = None  # the vision agent's detector weights; None: the shipped CNN
+
+    @model_validator(mode="after")
+    def _policy_fits(self) -> AgentSpec:
+        if self.name == "sb3" and (self.policy is None or Path(self.policy).suffix != ".zip"):
+            raise ValueError("agent 'sb3' needs policy = a Stable-Baselines3 .zip file")
+        if self.detector is not None and self.name != "vision":
+            raise ValueError(f"only agent 'vision' has a detector (got {self.detector!r})")
+        if self.name in ("geometric", "pilot", "none") and self.policy is not None:
+            raise ValueError(f"agent {self.name!r} flies no policy file (got {self.policy!r})")
+        return self
+
+    @property
+    def policy_path(self) -> Path | None:
+        """The policy file this agent flies: the given one, or the shipped RBF actor–critic."""
+        if self.policy is not None:
+            return Path(self.policy)
+        return shipped(POLICY) if self.name in ("vision", "oracle") else None
+
+
+def make_agent(spec: AgentSpec) -> Agent:
+    """Build the agent ``spec`` names (module docstring)."""
+    if spec.name == "none":
+        return StateAgent(Unequipped(), sees=False)
+    if spec.name == "geometric":
+        return StateAgent(geometric_rule())
+    if spec.name == "pilot":
+        return PilotAgent()
+    policy = load_policy(str(spec.policy_path))
+    if spec.name == "vision":
+        return VisionAgent(CameraObserver(make_method("cnn", spec.detector)), policy)
+    return StateAgent(policy)

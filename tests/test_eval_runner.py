@@ -1,0 +1,178 @@
+import json
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from skydodge.cli import app
+from skydodge.control.baselines import Unequipped
+from skydodge.envs.avoid import EnvConfig
+from skydodge.eval import EvalError, runner
+from skydodge.eval.runner import (
+    EVAL_SEED,
+    RunConfig,
+    encounter_seeds,
+    fly,
+    resolve_eval_suite,
+    run_suite,
+)
+from skydodge.pipeline import AgentSpec, VisionAgent
+from skydodge.sim.camera import PinholeCamera
+from skydodge.sim.encounters import CPA, OwnshipInit, spec_from_cpa
+from skydodge.sim.intruders import IntruderKind
+from skydodge.sim.render import Renderer
+
+GEOMETRIC = RunConfig(agent=AgentSpec(name="geometric"), chunk=6)
+
+
+def result_lines(path):
+    """The deterministic part of a results file, one JSON text per encounter, in suite order."""
+    lines = [json.loads(line) for line in path.read_text().splitlines()[1:]]
+    return [
+        json.dumps(r) for r in sorted((line["result"] for line in lines), key=lambda r: r["index"])
+    ]
+
+
+@pytest.fixture(scope="module")
+def suite():
+    return resolve_eval_suite("mc:12:5")
+
+
+@pytest.fixture(scope="module")
+def reference(suite, tmp_path_factory):
+    path = tmp_path_factory.mktemp("reference") / "run.jsonl"
+    run = run_suite(suite, GEOMETRIC, results=path)
+    assert run.flown == 12 and [r.index for r in run.results] == list(range(12))
+    return path
+
+
+def test_mc_suites_use_the_reserved_seed_and_half_collide():
+    suite = resolve_eval_suite("mc:40")
+    assert suite.seed == EVAL_SEED and len(suite) == 40
+    assert 10 < sum(spec.nmac_unequipped for spec in suite.encounters) < 30
+    assert {spec.intruder.kind for spec in suite.encounters} == set(IntruderKind)
+    for bad in ("mc:", "mc:0", "mc:x", "mc:3:4:5"):
+        with pytest.raises(EvalError, match="mc:N"):
+            resolve_eval_suite(bad)
+
+
+def test_an_interrupted_run_resumes_without_repeating_or_losing_encounters(
+    suite, reference, tmp_path, monkeypatch
+):
+    path = tmp_path / "run.jsonl"
+    original, calls = runner.fly_chunk, []
+
+    def interrupted(*args):
+        calls.append(args[0])
+        if len(calls) == 2:
+            raise KeyboardInterrupt  # ^C while the second chunk flies
+        return original(*args)
+
+    monkeypatch.setattr(runner, "fly_chunk", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        run_suite(suite, GEOMETRIC, results=path)
+    assert len(path.read_text().splitlines()) == 1 + 6  # the header and the first chunk
+    monkeypatch.setattr(runner, "fly_chunk", original)
+
+    resumed = run_suite(suite, GEOMETRIC, results=path)
+    assert resumed.flown == 6 and resumed.notices == []
+    assert [r.index for r in resumed.results] == list(range(12))
+    assert result_lines(path) == result_lines(reference)  # nothing repeated, nothing lost
+    assert run_suite(suite, GEOMETRIC, results=path).flown == 0
+
+
+def test_a_truncated_last_line_is_dropped_and_its_encounter_flown_again(suite, reference, tmp_path):
+    path = tmp_path / "run.jsonl"
+    text = reference.read_text()
+    path.write_text(text[: len(text) - 40])  # the last record's write was cut off
+    resumed = run_suite(suite, GEOMETRIC, results=path)
+    assert resumed.flown == 1
+    assert len(resumed.notices) == 1 and "truncated" in resumed.notices[0]
+    assert str(path) in resumed.notices[0]
+    assert result_lines(path) == result_lines(reference)
+    assert len(path.read_text().splitlines()) == 1 + 12
+
+
+def test_a_results_file_of_another_run_is_refused_by_name(suite, reference, tmp_path):
+    path = tmp_path / "run.jsonl"
+    path.write_bytes(reference.read_bytes())
+    for other in (
+        RunConfig(agent=AgentSpec(name="pilot"), chunk=6),
+        GEOMETRIC.model_copy(update={"chunk": 4}),
+    ):
+        with pytest.raises(EvalError, match="another evaluation") as error:
+            run_suite(suite, other, results=path)
+        assert str(path) in str(error.value)
+    assert run_suite(suite, GEOMETRIC, results=path, fresh=True).flown == 12
+
+
+def test_ray_and_a_process_pool_give_byte_identical_records(tmp_path):
+    suite = resolve_eval_suite("mc:50:11")
+    run = RunConfig(agent=AgentSpec(name="oracle"), chunk=25)
+    local = run_suite(suite, run, results=tmp_path / "local.jsonl")
+    pool = run_suite(suite, run, results=tmp_path / "pool.jsonl", workers=2)
+    ray = run_suite(suite, run, results=tmp_path / "ray.jsonl", backend="ray", workers=2)
+    expected = result_lines(tmp_path / "local.jsonl")
+    assert len(expected) == 50
+    assert result_lines(tmp_path / "pool.jsonl") == expected
+    assert result_lines(tmp_path / "ray.jsonl") == expected
+    assert local.results == pool.results == ray.results
+
+
+class FrameRecorder:
+    """A stand-in detector and tracker: records what it is shown, reports nothing in view."""
+
+    def reset(self, seeds):
+        self.frames = []
+
+    def observe(self, frames, attitude):
+        assert frames.dtype == np.uint8 and frames.shape[1:] == (240, 320, 3)
+        assert attitude.shape == (len(frames), 3)
+        self.frames.append(frames.copy())
+        observation = np.zeros((len(frames), 9), np.float32)
+        observation[:, 7] = attitude[:, 0]
+        return observation
+
+    def timings(self):
+        return {"detector": 0.0, "tracker": 0.0}
+
+
+def test_vision_agents_get_frames_with_each_encounters_own_noise():
+    cpa = CPA(time_s=2.0, horizontal_miss_m=30.0, vertical_miss_m=0.0, relative_heading_deg=180)
+    specs = [
+        spec_from_cpa(f"short-{i}", OwnshipInit(), IntruderKind.FIXED_WING, 30.0 + i, cpa, 1.0)
+        for i in range(2)
+    ]
+    config = EnvConfig()
+    renderer = Renderer(PinholeCamera(config.camera), config.render, config.scenery_seed)
+    seeds = [encounter_seeds(0, index) for index in range(2)]
+
+    def frames_of(batch):
+        observer = FrameRecorder()
+        flight = fly(
+            VisionAgent(observer, Unequipped()), specs[:batch], seeds[:batch], config, renderer
+        )
+        assert {"detector", "tracker", "policy", "render"} <= flight.stage_s.keys()
+        assert np.isnan(flight.first_detection).all()  # it reported nothing
+        return np.stack(observer.frames)
+
+    together, alone = frames_of(2), frames_of(1)
+    assert len(alone) == 30  # 3 s at 10 frames/s: a decision at every frame before the end
+    assert np.array_equal(together[:, 0], alone[:, 0])  # the noise is the encounter's own
+    assert not np.array_equal(together[:, 0], together[:, 1])
+
+
+def test_eval_command_writes_the_figures_and_resumes(tmp_path):
+    out = tmp_path / "eval.json"
+    args = ["eval", "--suite", "mc:6:2", "--agent", "geometric", "--workers", "1", "--chunk", "3"]
+    first = CliRunner().invoke(app, [*args, "--json", str(out)])
+    assert first.exit_code == 0, first.output
+    figures = json.loads(out.read_text())
+    for key in ("encounters", "nmac_rate", "risk_ratio", "induced_nmac_rate", "success_rate"):
+        assert key in figures
+    assert figures["encounters"] == figures["encounters_flown"] == 6
+    assert (tmp_path / "eval.jsonl").exists()
+    again = CliRunner().invoke(app, [*args, "--json", str(out)])
+    assert again.exit_code == 0 and json.loads(out.read_text())["encounters_flown"] == 0
+    missing = CliRunner().invoke(app, [*args[:4], "--agent", "sb3", "--json", str(out)])
+    assert missing.exit_code != 0
