@@ -52,11 +52,9 @@ def test_tophat_keeps_an_absolute_scale_so_empty_sky_stays_dark():
     assert speck.max() == 1.0
 
 
-def test_learned_methods_and_unknown_names_fail_clearly():
-    with pytest.raises(PerceptionError, match="lands with a later issue"):
-        make_method("cnn")
-    with pytest.raises(PerceptionError, match="lands with a later issue"):
-        make_method("u2netp")
+def test_unknown_names_and_misplaced_weights_fail_clearly(tmp_path):
+    with pytest.raises(PerceptionError, match="not found"):
+        make_method("u2netp", weights=tmp_path / "missing.pt")
     with pytest.raises(PerceptionError, match="unknown method 'sobel'"):
         make_method("sobel")
     with pytest.raises(PerceptionError, match="takes no --weights"):
@@ -77,9 +75,9 @@ def test_predict_writes_one_map_per_image_with_its_size_and_stem(tmp_path):
     assert colour.shape == (120, 160) and colour[11, 11] == 255
 
 
-def test_predict_with_the_cnn_says_it_is_not_there_yet(tmp_path):
-    cv2.imwrite(str(tmp_path / "a.png"), sky())
-    args = ["detector", "predict", "--input", str(tmp_path / "a.png"), "--out", str(tmp_path)]
+def test_predict_with_the_shipped_cnn_writes_a_map_of_the_image_size(tmp_path):
+    cv2.imwrite(str(tmp_path / "a.png"), sky(50, 70))
+    args = ["detector", "predict", "--input", str(tmp_path / "a.png"), "--out", str(tmp_path / "o")]
     result = runner.invoke(app, [*args, "--method", "cnn"])
-    assert isinstance(result.exception, PerceptionError)
-    assert "later issue" in str(result.exception)
+    assert result.exit_code == 0, result.output
+    assert cv2.imread(str(tmp_path / "o" / "a.png"), cv2.IMREAD_UNCHANGED).shape == (50, 70)

@@ -39,13 +39,17 @@ class SaliencyMethod(ABC):
         return [self.predict(image) for image in images]
 
 
-def make_method(name: str, weights: Path | None = None) -> SaliencyMethod:
-    """The detector called ``name`` (one of :data:`METHODS`); ``weights`` is for learned ones."""
+def make_method(name: str, weights: Path | None = None, backend: str = "auto") -> SaliencyMethod:
+    """The detector called ``name`` (one of :data:`METHODS`).
+
+    Learned detectors load ``weights`` (``.pt`` or ``.onnx``), by default the shipped model of
+    their name (``models/detector_NAME.onnx``, else ``.pt``); ``backend`` is ``auto``, ``onnx``
+    or ``torch`` (``infer.LearnedSaliency``).
+    """
     if name in LEARNED:
-        raise PerceptionError(
-            f"method {name!r}: the CNN detector lands with a later issue; "
-            f"use one of the classical baselines ({', '.join(CLASSICAL)})"
-        )
+        from skydodge.perception.saliency.infer import LearnedSaliency
+
+        return LearnedSaliency(name, Path(weights) if weights else default_weights(name), backend)
     if name not in CLASSICAL:
         raise PerceptionError(f"unknown method {name!r}; choose one of {', '.join(METHODS)}")
     if weights is not None:
@@ -53,3 +57,17 @@ def make_method(name: str, weights: Path | None = None) -> SaliencyMethod:
     from skydodge.perception.saliency import classical
 
     return classical.BY_NAME[name]()
+
+
+def default_weights(name: str) -> Path:
+    """The shipped weights of a learned detector: its ONNX export if shipped, else its ``.pt``."""
+    from skydodge.errors import SkydodgeError
+    from skydodge.shipped import shipped
+
+    try:
+        return shipped(f"detector_{name}.onnx")
+    except SkydodgeError:
+        try:
+            return shipped(f"detector_{name}.pt")
+        except SkydodgeError as error:
+            raise PerceptionError(f"no shipped weights for {name!r}: {error}") from None

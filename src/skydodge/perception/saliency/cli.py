@@ -28,7 +28,15 @@ MethodOption = Annotated[
     typer.Option("--method", help="cnn, u2netp, sr, fg, ft or tophat (repeat to compare)."),
 ]
 WeightsOption = Annotated[
-    Path | None, typer.Option(help="Weights of a learned detector (cnn, u2netp).")
+    Path | None,
+    typer.Option(help="Weights (.pt or .onnx) of a learned detector; default: the shipped ones."),
+]
+ManyWeightsOption = Annotated[
+    list[Path] | None,
+    typer.Option(
+        "--weights",
+        help="Weights of the learned methods, in the order of their --method (default: shipped).",
+    ),
 ]
 
 
@@ -65,22 +73,24 @@ def detector_eval(
     data: Annotated[Path, typer.Option(help="Dataset folder (Image/ and Mask/, any SOD layout).")],
     method: MethodOption,
     json_out: Annotated[Path, typer.Option("--json", help="Write the results here.")],
-    weights: WeightsOption = None,
+    weights: ManyWeightsOption = None,
     plot: Annotated[
         Path | None, typer.Option(help="Precision–recall and F-measure curves (.png).")
     ] = None,
     limit: Annotated[int | None, typer.Option(min=1, help="Only the first N frames.")] = None,
+    markdown: Annotated[
+        Path | None, typer.Option(help="Also write the table of every method here (.md).")
+    ] = None,
 ) -> None:
     """Score detectors on a dataset: SOD metrics and detection metrics, overall and by size.
 
     The JSON holds one object per method (a list of them for several methods).
     """
-    from skydodge.perception.saliency import make_method
     from skydodge.perception.saliency.data import SaliencyDataset
     from skydodge.perception.saliency.metrics import SaliencyEvaluator
 
     dataset = SaliencyDataset(data)
-    detectors = [make_method(name, weights) for name in method]
+    detectors = _detectors(method, weights or [])
     frames = range(min(limit or len(dataset), len(dataset)))
     evaluators = [SaliencyEvaluator() for _ in detectors]
     for index in track(frames, description=f"evaluating on {data}", transient=True):
@@ -94,6 +104,9 @@ def detector_eval(
     if plot:
         plot_curves(results, plot)
         console.print(f"wrote {plot}")
+    if markdown:
+        atomic_write_text(markdown, markdown_table(results))
+        console.print(f"wrote {markdown}")
     console.print(f"wrote {json_out}")
 
 
@@ -125,10 +138,102 @@ def detector_predict(
     console.print(f"wrote {len(paths)} saliency maps to {out}")
 
 
+def _detectors(methods: list[str], weights: list[Path]):
+    """Each method, the learned ones taking ``weights`` in order (the shipped ones after)."""
+    from skydodge.perception.saliency import LEARNED, make_method
+
+    learned = [name for name in methods if name in LEARNED]
+    if len(weights) > len(learned):
+        raise PerceptionError(
+            f"{len(weights)} --weights for {len(learned)} learned methods ({', '.join(learned)})"
+        )
+    queue = list(weights)
+    return [make_method(n, queue.pop(0) if n in LEARNED and queue else None) for n in methods]
+
+
+@detector_app.command("train")
+def detector_train(
+    data: Annotated[Path, typer.Option(help="Training dataset (any SOD layout).")],
+    out: Annotated[
+        Path, typer.Option(help="Weights file to write (.pt); OUT.ckpt, OUT.csv beside.")
+    ],
+    val: Annotated[
+        Path | None, typer.Option(help="Validation dataset (default: frames held out of --data).")
+    ] = None,
+    architecture: Annotated[str, typer.Option(help="cnn or u2netp.")] = "cnn",
+    epochs: Annotated[int, typer.Option(min=1)] = 10,
+    steps_per_epoch: Annotated[int, typer.Option(min=1)] = 100,
+    batch_size: Annotated[int, typer.Option(min=1)] = 16,
+    crop_size: Annotated[int, typer.Option(min=32, help="Square crops, a multiple of 32.")] = 128,
+    learning_rate: Annotated[float, typer.Option(min=0.0)] = 2e-3,
+    seed: Annotated[int, typer.Option(min=0)] = 0,
+    resume: Annotated[bool, typer.Option(help="Continue from OUT.ckpt.")] = False,
+    threads: Annotated[
+        int, typer.Option(min=0, help="CPU threads for PyTorch (0: its default, all cores).")
+    ] = 0,
+    config: Annotated[
+        Path | None, typer.Option(help="A TOML training configuration (overrides the options).")
+    ] = None,
+) -> None:
+    """Train a saliency network (uses a CUDA GPU when there is one); resumable."""
+    from skydodge.config import load_toml, validate
+    from skydodge.perception.saliency.train import TrainConfig, train
+
+    if config is not None:
+        settings = load_toml(TrainConfig, config)
+    else:
+        settings = validate(
+            TrainConfig,
+            {
+                "architecture": architecture,
+                "epochs": epochs,
+                "steps_per_epoch": steps_per_epoch,
+                "batch_size": batch_size,
+                "crop_size": crop_size,
+                "learning_rate": learning_rate,
+                "seed": seed,
+            },
+            "detector train options",
+        )
+    history = train(data, out, settings, val, resume, threads=threads)
+    console.print(f"wrote {out} after {len(history)} epochs (log {out}.csv)")
+
+
+@detector_app.command("export")
+def detector_export(
+    weights: Annotated[Path, typer.Option(help="Weights file (.pt) to export.")],
+    out: Annotated[Path | None, typer.Option(help="ONNX file (default: beside, .onnx).")] = None,
+) -> None:
+    """Export a trained network to ONNX (what ONNX Runtime runs by default on a CPU)."""
+    from skydodge.perception.saliency.infer import export_onnx
+
+    out = out or weights.with_suffix(".onnx")
+    export_onnx(weights, out)
+    console.print(f"wrote {out}")
+
+
+METRICS = ("maxF", "meanF", "adpF", "MAE", "Sm", "Em", "Pd", "FA_per_image")
+METRICS += ("centroid_err_px", "O_rel_err")
+
+
+def markdown_table(results: list[dict]) -> str:
+    """Every method (rows) by every metric overall, then max-F and Pd per size band and the
+    false alarms on frames without an obstacle."""
+    bands = ("<10", "10-100", ">100")
+    banded = [(key, band) for key in ("maxF", "Pd") for band in bands] + [("FA_per_image", "none")]
+    header = ["method", *METRICS, *(f"{key} ({band})" for key, band in banded)]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for result in results:
+        cells = [_cell(result.get(key)) for key in METRICS]
+        cells += [_cell(result["by_size"][band].get(key)) for key, band in banded]
+        lines.append(f"| {result['method']} | " + " | ".join(cells) + " |")
+    counts = ", ".join(f"{b}: {g['frames']}" for b, g in results[0]["by_size"].items())
+    return "\n".join(lines) + f"\n\nFrames per size band (target pixels): {counts}.\n"
+
+
 def print_results(results: list[dict], title: str) -> None:
     """One table per method: the metrics down, overall and each size band across."""
-    keys = ["maxF", "meanF", "adpF", "MAE", "Sm", "Em"]
-    keys += ["Pd", "FA_per_image", "centroid_err_px", "O_rel_err"]
+    keys = METRICS
     for result in results:
         groups = {"all": result, **result["by_size"]}
         table = Table(title=f"{result['method']} on {title}")

@@ -1,0 +1,235 @@
+"""Running a learned detector: weights files, ONNX export, and the ONNX Runtime / PyTorch paths.
+
+A weights file (``.pt``) is a plain dictionary — architecture name, state dict, the training
+configuration and history — loaded with ``weights_only=True``, so opening one never runs code.
+On a CPU the detector runs on ONNX Runtime (several times faster than eager PyTorch for a
+network this small); with a CUDA GPU it runs on PyTorch. The ONNX graph is self-contained: it
+takes RGB pixels (N, 3, H, W) float32 in [0, 255] with any H and W that are multiples of
+:data:`~skydodge.perception.saliency.models.STRIDE`, and returns the saliency (N, 1, H, W) in
+[0, 1]: the input normalisation and the sigmoid are inside it (``models.PixelsToSaliency``),
+the side outputs are not.
+
+An exported ``.onnx`` records the SHA-256 of the ``.pt`` it came from; loading it beside a
+``.pt`` that has changed since is refused (stale export) rather than silently mixing models.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Literal
+
+import numpy as np
+
+from skydodge.config import atomic_write_bytes
+from skydodge.perception import PerceptionError
+from skydodge.perception.saliency import SaliencyMethod
+from skydodge.perception.saliency.data import as_rgb
+
+if TYPE_CHECKING:
+    import torch
+
+FORMAT = "skydodge-saliency/1"
+STRIDE = 32  # = models.STRIDE (kept here so that the ONNX path never imports torch)
+Backend = Literal["auto", "onnx", "torch"]
+
+
+def sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+# ------------------------------------------------------------------------------ weights
+
+
+def load_weights(path: Path) -> dict:
+    """The contents of a weights file, checked; errors name the file."""
+    import torch
+
+    if not path.is_file():
+        raise PerceptionError(f"weights file not found: {path}")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as error:  # torch raises many types for a damaged file
+        raise PerceptionError(
+            f"cannot read weights {path} (corrupt or not a weights file): {error}"
+        ) from None
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        raise PerceptionError(f"{path} is not a skydodge saliency weights file ({FORMAT})")
+    return payload
+
+
+def save_weights(path: Path, architecture: str, model: torch.nn.Module, **extra) -> None:
+    """Write a weights file atomically (what :func:`load_weights` reads)."""
+    import torch
+
+    state = {k: v.detach().cpu() for k, v in model.state_dict().items()}
+    buffer = io.BytesIO()
+    torch.save(
+        {"format": FORMAT, "architecture": architecture, "state_dict": state, **extra}, buffer
+    )
+    atomic_write_bytes(path, buffer.getvalue())
+
+
+def load_network(path: Path) -> tuple[torch.nn.Module, dict]:
+    """The network in a weights file, in eval mode, wrapped to take pixels and give saliency."""
+    from skydodge.perception.saliency.models import PixelsToSaliency, build
+
+    payload = load_weights(path)
+    network = build(payload["architecture"])
+    try:
+        network.load_state_dict(payload["state_dict"])
+    except RuntimeError as error:
+        raise PerceptionError(
+            f"weights {path} do not fit {payload['architecture']}: {error}"
+        ) from None
+    return PixelsToSaliency(network).eval(), payload
+
+
+# ------------------------------------------------------------------------------- export
+
+
+def export_onnx(weights: Path, out: Path) -> Path:
+    """Export the network of ``weights`` to ONNX at ``out`` (atomically), with dynamic sizes."""
+    import onnx
+
+    model = onnx.load_from_string(_onnx_bytes(weights))
+    entry = model.metadata_props.add()
+    entry.key, entry.value = "source_sha256", sha256(weights)
+    atomic_write_bytes(out, model.SerializeToString())
+    return out
+
+
+def _onnx_bytes(weights: Path) -> bytes:
+    import warnings
+
+    import torch
+
+    network, _ = load_network(weights)
+    buffer = io.BytesIO()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the TorchScript exporter's deprecation notice
+        torch.onnx.export(
+            network,
+            torch.zeros(1, 3, 64, 64),
+            buffer,
+            input_names=["pixels"],
+            output_names=["saliency"],
+            dynamic_axes={"pixels": {0: "batch", 2: "height", 3: "width"}},
+            opset_version=17,
+            dynamo=False,
+        )
+    return buffer.getvalue()
+
+
+# ---------------------------------------------------------------------------- inference
+
+
+class LearnedSaliency(SaliencyMethod):
+    """A trained network behind the :class:`SaliencyMethod` interface.
+
+    ``weights`` is a ``.pt`` (PyTorch) or ``.onnx`` file. ``backend="auto"`` runs PyTorch on a
+    CUDA GPU when there is one and ONNX Runtime otherwise (a ``.pt`` is exported in memory;
+    a ``.onnx`` beside it is used when it is current). Images of any size are padded by
+    reflection to multiples of :data:`STRIDE` and the map cropped back.
+    """
+
+    def __init__(self, name: str, weights: Path, backend: Backend = "auto", threads: int = 0):
+        self.name = name
+        weights = Path(weights)
+        if backend == "auto":
+            backend = "torch" if _cuda_available() and weights.suffix == ".pt" else "onnx"
+        if backend == "torch" and weights.suffix != ".pt":
+            raise PerceptionError(f"the PyTorch backend needs a .pt weights file, not {weights}")
+        self.backend = backend
+        if backend == "torch":
+            import torch
+
+            self._device = torch.device("cuda" if torch.cuda.is_available() else "cpu")
+            self._network = load_network(weights)[0].to(self._device)
+        else:
+            self._session = _onnx_session(weights, threads)
+
+    def predict(self, image: np.ndarray) -> np.ndarray:
+        return self.predict_batch([image])[0]
+
+    def predict_batch(self, images: Sequence[np.ndarray]) -> list[np.ndarray]:
+        """Images of one size run as one batch; mixed sizes run one by one."""
+        images = [as_rgb(image) for image in images]
+        if len({image.shape for image in images}) > 1:
+            return [self.predict(image) for image in images]
+        height, width = images[0].shape[:2]
+        pad_y, pad_x = -height % STRIDE, -width % STRIDE
+        pixels = np.stack(images).astype(np.float32).transpose(0, 3, 1, 2)
+        if pad_y or pad_x:
+            pixels = np.pad(pixels, ((0, 0), (0, 0), (0, pad_y), (0, pad_x)), mode="reflect")
+        saliency = self._run(np.ascontiguousarray(pixels))[:, 0, :height, :width]
+        return list(saliency.astype(np.float32))
+
+    def _run(self, pixels: np.ndarray) -> np.ndarray:
+        if self.backend == "onnx":
+            return self._session.run(None, {"pixels": pixels})[0]
+        import torch
+
+        with torch.inference_mode():
+            return self._network(torch.from_numpy(pixels).to(self._device)).cpu().numpy()
+
+
+def _cuda_available() -> bool:
+    try:
+        import torch
+    except ImportError:
+        return False
+    return torch.cuda.is_available()
+
+
+def _onnx_session(weights: Path, threads: int):
+    """An ONNX Runtime session for ``weights`` (.onnx, or .pt exported in memory)."""
+    import onnxruntime as ort
+
+    if weights.suffix == ".onnx":
+        model = _read_onnx(weights)
+    elif weights.with_suffix(".onnx").is_file() and _is_current(
+        weights.with_suffix(".onnx"), weights
+    ):
+        model = _read_onnx(weights.with_suffix(".onnx"))
+    else:
+        model = _onnx_bytes(weights)
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = threads
+    options.inter_op_num_threads = 1
+    options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    return ort.InferenceSession(model, options, providers=["CPUExecutionProvider"])
+
+
+def _read_onnx(path: Path) -> bytes:
+    """The bytes of an exported model, refused if the ``.pt`` beside it has changed since."""
+    import onnx
+
+    if not path.is_file():
+        raise PerceptionError(f"weights file not found: {path}")
+    data = path.read_bytes()
+    try:
+        model = onnx.load_from_string(data)
+    except Exception as error:
+        raise PerceptionError(f"cannot read ONNX model {path} (corrupt?): {error}") from None
+    source = path.with_suffix(".pt")
+    recorded = {p.key: p.value for p in model.metadata_props}.get("source_sha256")
+    if source.is_file() and recorded is not None and recorded != sha256(source):
+        raise PerceptionError(
+            f"{path} was exported from another version of {source}; re-export it with "
+            f"`skydodge detector export --weights {source}`"
+        )
+    return data
+
+
+def _is_current(onnx_path: Path, source: Path) -> bool:
+    import onnx
+
+    try:
+        model = onnx.load(str(onnx_path), load_external_data=False)
+    except Exception:
+        return False
+    recorded = {p.key: p.value for p in model.metadata_props}.get("source_sha256")
+    return recorded == sha256(source)

@@ -1,0 +1,152 @@
+"""The learned detectors: architectures, weights files, ONNX export, training and its resume."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from skydodge.perception import PerceptionError
+from skydodge.perception.saliency import make_method
+from skydodge.perception.saliency.data import write_png
+from skydodge.perception.saliency.infer import (
+    LearnedSaliency,
+    export_onnx,
+    load_weights,
+    save_weights,
+)
+from skydodge.perception.saliency.models import build
+from skydodge.perception.saliency.train import TrainConfig, train
+
+
+def sky_dataset(root: Path, count: int, seed: int) -> Path:
+    """Tiny frames: a sky gradient, noise, and (in most) one dark ellipse with its mask."""
+    rng = np.random.default_rng(seed)
+    rows, cols = np.mgrid[0:64, 0:96]
+    for index in range(count):
+        sky = 150 + 60 * rows / 64 + rng.normal(0, 3, rows.shape)
+        mask = np.zeros(rows.shape, bool)
+        if index % 4:
+            y, x, r = rng.uniform(10, 54), rng.uniform(10, 86), rng.uniform(1.5, 6)
+            mask = ((rows - y) / r) ** 2 + ((cols - x) / (1.6 * r)) ** 2 <= 1
+        image = np.where(mask, 60, sky).clip(0, 255).astype(np.uint8)
+        write_png(root / "Image" / f"{index:03d}.png", np.repeat(image[..., None], 3, 2))
+        write_png(root / "Mask" / f"{index:03d}.png", mask.astype(np.uint8) * 255)
+    return root
+
+
+@pytest.fixture(scope="module")
+def sky(tmp_path_factory) -> tuple[Path, Path]:
+    folder = tmp_path_factory.mktemp("sky")
+    return sky_dataset(folder / "train", 24, 0), sky_dataset(folder / "val", 8, 1)
+
+
+TINY = TrainConfig(epochs=2, steps_per_epoch=3, batch_size=4, crop_size=64, warmup_steps=2)
+
+
+@pytest.mark.parametrize("architecture", ["cnn", "u2netp"])
+def test_maps_come_out_at_input_resolution(architecture):
+    network = build(architecture).train()
+    outputs = network(torch.zeros(2, 3, 64, 96))
+    assert len(outputs) == (4 if architecture == "cnn" else 7)  # final + deep supervision
+    assert all(o.shape == (2, 1, 64, 96) for o in outputs)
+    assert [o.shape for o in network.eval()(torch.zeros(1, 3, 64, 96))] == [(1, 1, 64, 96)]
+
+
+def test_u2netp_has_the_papers_size():
+    parameters = sum(p.numel() for p in build("u2netp").parameters())
+    assert 1.08e6 < parameters < 1.18e6  # the paper: 1.13 M (4.7 MB)
+    assert sum(p.numel() for p in build("cnn").parameters()) < parameters / 5
+
+
+@pytest.fixture(scope="module")
+def weights(tmp_path_factory) -> Path:
+    torch.manual_seed(3)
+    network = build("cnn")
+    for module in network.modules():  # non-trivial BatchNorm statistics, as after training
+        if isinstance(module, torch.nn.BatchNorm2d):
+            module.running_mean.uniform_(-0.2, 0.2)
+            module.running_var.uniform_(0.5, 2.0)
+    path = tmp_path_factory.mktemp("weights") / "cnn.pt"
+    save_weights(path, "cnn", network)
+    return path
+
+
+def test_onnx_runtime_and_pytorch_agree_on_any_image_size(weights):
+    rng = np.random.default_rng(0)
+    image = rng.integers(0, 256, (75, 101, 3), dtype=np.uint8)  # not a multiple of 32
+    onnx_map = LearnedSaliency("cnn", weights, backend="onnx").predict(image)
+    torch_map = LearnedSaliency("cnn", weights, backend="torch").predict(image)
+    assert onnx_map.shape == (75, 101) and onnx_map.dtype == np.float32
+    assert np.abs(onnx_map - torch_map).max() < 1e-4
+    grey = LearnedSaliency("cnn", weights).predict(image[..., 0])  # greyscale is expanded
+    assert grey.shape == (75, 101) and 0.0 <= grey.min() <= grey.max() <= 1.0
+
+
+def test_exported_onnx_file_matches_and_a_stale_one_is_refused(weights, tmp_path):
+    source = tmp_path / "cnn.pt"
+    source.write_bytes(weights.read_bytes())
+    exported = export_onnx(source, tmp_path / "cnn.onnx")
+    image = np.full((48, 64, 3), 128, np.uint8)
+    from_file = make_method("cnn", exported).predict(image)
+    assert np.abs(from_file - make_method("cnn", source, "torch").predict(image)).max() < 1e-4
+    save_weights(source, "cnn", build("cnn"))  # the .pt changes after the export
+    with pytest.raises(PerceptionError, match="re-export"):
+        make_method("cnn", exported)
+
+
+def test_damaged_weights_are_reported_by_name(tmp_path, weights):
+    broken = tmp_path / "broken.pt"
+    broken.write_bytes(weights.read_bytes()[:1000])
+    with pytest.raises(PerceptionError, match=r"broken\.pt"):
+        load_weights(broken)
+    with pytest.raises(PerceptionError, match="not found"):
+        make_method("cnn", tmp_path / "missing.pt")
+    other = tmp_path / "other.pt"
+    torch.save({"format": "something else"}, other)
+    with pytest.raises(PerceptionError, match="not a skydodge saliency weights"):
+        load_weights(other)
+
+
+def test_a_resumed_run_finishes_with_the_same_weights(sky, tmp_path):
+    data, val = sky
+    straight = tmp_path / "straight.pt"
+    train(data, straight, TINY, val, progress=False)
+    interrupted = tmp_path / "interrupted.pt"
+    train(data, interrupted, TINY.model_copy(update={"epochs": 1}), val, progress=False)
+    # The interrupted run's checkpoint says epochs=1; a resume must keep the configuration,
+    # so rewrite it as if the longer run had stopped after its first epoch.
+    checkpoint = torch.load(interrupted.with_name("interrupted.pt.ckpt"), weights_only=True)
+    checkpoint["config"] = TINY.model_dump()
+    torch.save(checkpoint, interrupted.with_name("interrupted.pt.ckpt"))
+    history = train(data, interrupted, TINY, val, resume=True, progress=False)
+    assert [row["epoch"] for row in history] == [1, 2]
+    a, b = load_weights(straight)["state_dict"], load_weights(interrupted)["state_dict"]
+    assert all(torch.equal(a[key], b[key]) for key in a)
+    log = interrupted.with_name("interrupted.pt.csv").read_text().splitlines()
+    assert len(log) == 3 and log[0].startswith("epoch,step,lr,train_loss")
+
+
+def test_training_refuses_to_overwrite_or_to_resume_something_else(sky, tmp_path):
+    data, val = sky
+    out = tmp_path / "run.pt"
+    train(data, out, TINY.model_copy(update={"epochs": 1}), val, progress=False)
+    with pytest.raises(PerceptionError, match="--resume"):
+        train(data, out, TINY, val, progress=False)
+    with pytest.raises(PerceptionError, match="another configuration"):
+        train(data, out, TINY.model_copy(update={"seed": 9}), val, resume=True, progress=False)
+    with pytest.raises(PerceptionError, match="nothing to resume"):
+        train(data, tmp_path / "new.pt", TINY, val, resume=True, progress=False)
+
+
+def test_training_learns_to_find_the_blob(sky, tmp_path):
+    """A fixed-seed short run on easy frames finds the blobs on frames it has not seen."""
+    data, val = sky
+    config = TrainConfig(
+        epochs=3, steps_per_epoch=20, batch_size=8, crop_size=64, warmup_steps=5, seed=1
+    )
+    history = train(data, tmp_path / "learn.pt", config, val, progress=False)
+    assert history[-1]["train_loss"] < 0.85 * history[0]["train_loss"]
+    assert history[-1]["val_maxF"] > 0.85 and history[-1]["val_Pd"] > 0.9
