@@ -72,26 +72,26 @@ def test_unknown_suite_is_one_clear_line(tmp_path):
     assert not (tmp_path / "x.mp4").exists()
 
 
-def test_demo_summary_is_json(tmp_path, monkeypatch):
-    # The demo on a short encounter: the full one is what `skydodge demo` flies.
-    import skydodge.cli as cli
-    from skydodge.sim import encounters
+def test_the_demo_flies_the_vision_agent_and_the_unequipped_aircraft(tmp_path, monkeypatch):
+    # The demo end to end on a short head-on encounter: the full one is what `skydodge demo`
+    # flies (the shipped detector, tracker and policy, the video, the summary and the table).
+    from skydodge.eval import demo
 
     short = spec_from_cpa(
         "demo-short",
         OwnshipInit(),
-        IntruderKind.MULTIROTOR,
-        12.0,
-        CPA(time_s=3.0, horizontal_miss_m=5.0, vertical_miss_m=2.0, relative_heading_deg=175.0),
-        time_after_cpa_s=1.0,
+        IntruderKind.FIXED_WING,
+        40.0,
+        CPA(time_s=5.0, horizontal_miss_m=0.0, vertical_miss_m=0.0, relative_heading_deg=180.0),
+        time_after_cpa_s=2.0,
     )
-    monkeypatch.setattr(
-        encounters,
-        "generate_suite",
-        lambda *a, **k: encounters.EncounterSuite(name="d", encounters=[short]),
-    )
-    result = runner.invoke(cli.app, ["demo", "--out", str(tmp_path)])
+    monkeypatch.setattr(demo, "demo_encounter", lambda seed: short)
+    result = runner.invoke(app, ["demo", "--out", str(tmp_path)])
     assert result.exit_code == 0, result.output
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert summary["encounter"] == "demo-short" and summary["outcome"] == "NMAC"
-    assert (tmp_path / "encounter.mp4").stat().st_size > 0
+    vision, unequipped = summary["flights"]
+    assert summary["encounter"] == "demo-short" and "vision" in result.output
+    assert (vision["agent"], unequipped["agent"]) == ("vision", "none")
+    assert unequipped["outcome"] in ("NMAC", "collision") and unequipped["min_separation_m"] < 30
+    frames = imageio.mimread(tmp_path / "demo.mp4", memtest=False)
+    assert frames[0].shape == (480, 640 + 480, 3) and len(frames) >= 20

@@ -17,7 +17,9 @@ from rich.table import Table
 from skydodge.config import atomic_write_text, load_toml
 from skydodge.control.cli import demos_app, policy_app
 from skydodge.errors import SkydodgeError
+from skydodge.eval.cli import eval_command
 from skydodge.perception.saliency.cli import data_app, detector_app
+from skydodge.perception.track_cli import track_app
 
 app = typer.Typer(
     no_args_is_help=True,
@@ -32,6 +34,8 @@ app.add_typer(policy_app, name="policy")
 app.add_typer(demos_app, name="demos")
 app.add_typer(data_app, name="data")
 app.add_typer(detector_app, name="detector")
+app.add_typer(track_app, name="track")
+app.command("eval")(eval_command)
 console = Console()
 
 ConfigOption = Annotated[
@@ -61,22 +65,26 @@ def demo(
     seed: Annotated[int, typer.Option(help="Seed of the encounter and the renderer.")] = 0,
     config: ConfigOption = None,
 ) -> None:
-    """Fly one colliding encounter unequipped and write its camera video and summary.
+    """Fly one colliding encounter with the vision agent and unequipped: video and summary.
 
-    (The closed-loop issue turns this into the full vision-agent demo.)
+    The vision agent sees only the camera (shipped CNN detector → Kalman tracker → shipped
+    RBF actor–critic); the same encounter flown straight on is the reference.
     """
-    from skydodge.eval.video import write_video
-    from skydodge.sim.encounters import GeneratorConfig, generate_suite
-    from skydodge.sim.replay import fly
+    from skydodge.eval.demo import run_demo
 
-    spec = generate_suite("demo", 1, seed, GeneratorConfig(colliding_fraction=1.0))[0]
-    settings = env_config(config)
-    flight = fly(spec, settings, seed=seed)
-    write_video(out / "encounter.mp4", flight.frames, fps=settings.frame_rate_hz)
-    summary = flight.summary()
+    summary = run_demo(out, seed, env_config(config))
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=2))
-    print_summary(summary, f"skydodge demo — {spec.name}, unequipped")
-    console.print(f"wrote {out / 'encounter.mp4'} and {out / 'summary.json'}")
+    table = Table(title=f"skydodge demo — {summary['encounter']} ({summary['intruder']})")
+    for column in ("agent", "outcome", "min separation", "first track"):
+        table.add_column(column, justify="left" if column in ("agent", "outcome") else "right")
+    for flight in summary["flights"]:
+        first = flight["first_track_s"]
+        track = f"{first:.1f} s at {flight['first_track_range_m']:.0f} m" if first else "–"
+        table.add_row(
+            flight["agent"], flight["outcome"], f"{flight['min_separation_m']:.0f} m", track
+        )
+    console.print(table)
+    console.print(f"wrote {out / 'demo.mp4'} and {out / 'summary.json'}")
 
 
 @sim_app.command("suite")
@@ -139,6 +147,43 @@ def bench_sim(
 
     results = run_sim_benchmark(seconds, progress=True)
     print_summary(results, "skydodge bench sim")
+    if json_out:
+        atomic_write_text(json_out, json.dumps(results, indent=2))
+        console.print(f"wrote {json_out}")
+
+
+@bench_app.command("detector")
+def bench_detector(
+    json_out: Annotated[Path | None, typer.Option("--json", help="Write the figures here.")] = None,
+    seconds: Annotated[float, typer.Option(min=0.2, help="Time spent on each method.")] = 3.0,
+) -> None:
+    """Frames/s at 320×240 of the CNN (ONNX Runtime, PyTorch), U²-NetP and the baselines."""
+    from skydodge.bench.detector import run_detector_benchmark
+
+    results = run_detector_benchmark(seconds, progress=True)
+    print_summary(results, "skydodge bench detector")
+    if json_out:
+        atomic_write_text(json_out, json.dumps(results, indent=2))
+        console.print(f"wrote {json_out}")
+
+
+@bench_app.command("pipeline")
+def bench_pipeline(
+    json_out: Annotated[Path | None, typer.Option("--json", help="Write the figures here.")] = None,
+    agent: Annotated[
+        str, typer.Option(help="Agent to measure (as in `skydodge eval`).")
+    ] = "oracle",
+    policy: Annotated[str | None, typer.Option(help="Its policy file, if it takes one.")] = None,
+    encounters: Annotated[int, typer.Option(min=1, help="Suite size for the runner.")] = 400,
+) -> None:
+    """Control-loop rate of an agent (without and with rendering) and the runner's encounters/s."""
+    from skydodge.bench.pipeline import run_pipeline_benchmark
+    from skydodge.config import validate
+    from skydodge.pipeline import AgentSpec
+
+    spec = validate(AgentSpec, {"name": agent, "policy": policy}, "command-line options")
+    results = run_pipeline_benchmark(spec, suite_encounters=encounters, progress=True)
+    print_summary(results, f"skydodge bench pipeline — {agent}")
     if json_out:
         atomic_write_text(json_out, json.dumps(results, indent=2))
         console.print(f"wrote {json_out}")
