@@ -50,18 +50,38 @@ def test_fitting_the_actor_to_demos_imitates_the_pilot(recorded):
     assert agreement.mean() > 0.9
 
 
-def test_the_scripted_pilot_reacts_late_and_turns_away_from_the_obstacle_side():
+def looming_obstacles(u: list[float], drift_per_s: list[float], frames: int) -> np.ndarray:
+    """Observations (frames, N, 9) of obstacles in view at ``u``, drifting, and growing."""
+    obs = np.zeros((frames, len(u), len(STATE_FEATURES)))
+    time_s = 0.1 * np.arange(frames)[:, None]
+    obs[..., 0] = np.array(u) + np.array(drift_per_s) * time_s
+    obs[..., 2] = 0.05 + 0.01 * time_s
+    obs[..., 6] = 1.0
+    return obs
+
+
+def test_the_scripted_pilot_reacts_late_and_turns_away_from_a_collision_course():
     config = PilotConfig(reaction_s=(0.5, 0.5), turn=(0.6, 0.6), bank=(1, 1), noise=0.0)
     pilot = ScriptedPilot(config)
     pilot.reset(2)
-    obs = np.zeros((2, len(STATE_FEATURES)))
-    obs[:, 6] = 1.0  # in view: one right of centre, one left
-    obs[:, 0] = [0.2, -0.2]
-    headings = [pilot.act(obs)[:, 0] for _ in range(7)]
-    np.testing.assert_array_equal(headings[:5], np.zeros((5, 2)))  # 0.5 s of reaction time
-    np.testing.assert_allclose(headings[5], [-0.6, 0.6])  # right → turn left, left → right
-    obs[:, 6], obs[:, 2] = 0.0, 0.0  # the obstacle has left the image: the turn is held
-    np.testing.assert_allclose([pilot.act(obs)[:, 0] for _ in range(6)][-1], [-0.6, 0.6])
+    # Steady bearing, growing: one right of centre, one left.
+    headings = [pilot.act(obs)[:, 0] for obs in looming_obstacles([0.2, -0.2], [0, 0], 17)]
+    # 1 s watching the bearing, then 0.5 s of reaction time.
+    np.testing.assert_array_equal(headings[:15], np.zeros((15, 2)))
+    np.testing.assert_allclose(headings[15], [-0.6, 0.6])  # right → turn left, left → right
+    gone = np.zeros((2, len(STATE_FEATURES)))  # the obstacle has left the image: turn held
+    np.testing.assert_allclose([pilot.act(gone)[:, 0] for _ in range(6)][-1], [-0.6, 0.6])
+
+
+def test_the_scripted_pilot_holds_course_for_a_drifting_bearing_and_turns_behind_a_slow_one():
+    config = PilotConfig(reaction_s=(0, 0), turn=(0.6, 0.6), bank=(1, 1), noise=0.0)
+    pilot = ScriptedPilot(config)
+    pilot.reset(3)
+    # Right of centre: drifting across the image (it will pass ahead), drifting outward (it
+    # will pass behind), and drifting inward slowly (a near miss ahead).
+    for obs in looming_obstacles([0.3, 0.3, 0.3], [-0.05, 0.05, -0.01], 40):
+        headings = pilot.act(obs)[:, 0]
+    np.testing.assert_allclose(headings, [0.0, 0.0, 0.6])  # the near miss: turn right, behind
 
 
 def test_a_human_recording_through_the_recorder_api(tmp_path, recorded):
@@ -119,3 +139,24 @@ def test_unreadable_or_missing_demos_are_named(tmp_path):
         load_demos(tmp_path / "empty")
     with pytest.raises(ControlError, match="demo folder not found"):
         load_demos(tmp_path / "nowhere")
+
+
+def test_the_geometric_rule_lets_crossing_intruders_that_will_pass_go_by():
+    """Fixed-wing intruders crossing 200–500 m ahead or behind: turning away from their side of
+    the image turns into their path; the rule must hold course or pass behind them."""
+    from skydodge.control.baselines import geometric_rule
+    from skydodge.control.evaluate import evaluate
+    from skydodge.sim.encounters import GeneratorConfig, Geometry, generate_suite
+    from skydodge.sim.intruders import IntruderKind
+
+    crossings = GeneratorConfig(
+        colliding_fraction=0.0,
+        intruders=[IntruderKind.FIXED_WING],
+        geometries=[Geometry.CROSSING_LEFT, Geometry.CROSSING_RIGHT],
+        safe_vertical_share=0.0,
+        manoeuvre_probability=0.0,
+    )
+    suite = generate_suite("crossing", 12, 5, crossings)
+    flown = evaluate(geometric_rule(), suite)
+    assert not flown.nmac.any()
+    assert np.median(flown.min_horizontal_m) > 150.0

@@ -2,9 +2,11 @@
 
 * **Unequipped** — no avoidance: ``a = (0, 0)``, straight on the mission heading.
 * **Geometric rule** — the scripted pilot's rule flown perfectly on the true obstacle state: no
-  reaction delay, no noise, a fixed 54° turn away from the obstacle's side of the image at full
-  bank, held to the end of the encounter. An oracle-like reference for what a hand-written rule
-  achieves when it sees the truth.
+  reaction delay, no noise; on a collision course (steady bearing over 1 s, growing) a fixed 54°
+  turn at full bank away from the obstacle's side of the image, or behind it if its bearing
+  drifts inward, held to the end of the encounter; a drifting bearing is let pass
+  (``pilots.py``). An oracle-like reference for what a hand-written rule achieves when it sees
+  the truth.
 * **Stable-Baselines3 SAC and PPO** — today's deep-RL algorithms, trained on the same
   :class:`~skydodge.envs.vector.AvoidVectorEnv`, observation and step budget (``train.py``).
   The SB3 side lives in ``sb3.py``, which loads Stable-Baselines3 (and torch) only when one

@@ -7,14 +7,21 @@ they decided); learned policies are memoryless and ignore ``reset``.
 
 The scripted pilot
     flies like a careful human looking at the camera image. It sees only the image — where the
-    obstacle is (``ū``) and whether it is in view, never its range — and sees it late: each
-    episode draws a reaction delay (0.5–1 s by default) and the pilot acts on the observation
-    of that long ago. When it sees the obstacle it commits to turning away from the obstacle's
-    side of the image (obstacle right of centre → turn left; dead ahead → turn right, as the
-    rules of the air have it), to a heading offset and with a bank it draws per episode, and
-    holds that turn until the obstacle has left the image and stayed out for ``hold_s``; then it
-    returns to the mission heading (``a₀ = 0``). Its hands shake a little: Gaussian noise on
-    both action axes every frame.
+    obstacle is (``ū``), how big it looks (``Õ``) and whether it is in view, never its range —
+    and sees it late: each episode draws a reaction delay (0.5–1 s by default) and the pilot
+    acts on the observation of that long ago. It turns only for a collision course, the
+    airman's "constant bearing, decreasing range": the obstacle has stayed in view for
+    ``judge_s``, its bearing has drifted less than ``steady_rate`` per second over that time
+    and it has grown. An obstacle whose bearing drifts will pass, and turning for it is what
+    causes NMACs: a crossing intruder drifts across the image toward the side it is heading
+    for, and turning away from its side turns into its path. Once on a collision course the
+    pilot commits to turning away from the obstacle's side of the image (right of centre →
+    turn left; dead ahead → turn right, as the rules of the air have it) — unless the bearing
+    drifts inward after all, when it turns the other way, behind the intruder, so that the
+    turn speeds the drift up rather than cancelling it — to a heading offset and with a bank
+    it draws per episode, and holds that turn until the obstacle has left the image and
+    stayed out for ``hold_s``; then it returns to the mission heading (``a₀ = 0``). Its hands
+    shake a little: Gaussian noise on both action axes every frame.
 
     The hold matters: a 54° turn puts the obstacle out of the 60° image long before it has
     passed, and a pilot who turns back after 2 s meets it again (40% NMAC on the validation
@@ -33,7 +40,7 @@ from pydantic import Field, model_validator
 from skydodge.config import StrictModel
 from skydodge.envs.avoid import STATE_FEATURES
 
-U, VISIBLE = STATE_FEATURES.index("u"), STATE_FEATURES.index("visible")
+U, SIZE, VISIBLE = (STATE_FEATURES.index(name) for name in ("u", "size", "visible"))
 CRUISE, AVOID, HOLD, RETURN = range(4)
 
 
@@ -56,6 +63,13 @@ class PilotConfig(StrictModel):
     noise: float = Field(0.05, ge=0, description="σ of the per-frame noise on both axes")
     hold_s: float = Field(20.0, ge=0, description="turn held after the obstacle left the image, s")
     deadband: float = Field(0.02, ge=0, le=1, description="|ū| below which it turns right")
+    judge_s: float = Field(1.0, gt=0, description="how long it watches the bearing, s")
+    steady_rate: float = Field(
+        0.015, gt=0, description="|dū/dt| (per s, over judge_s) below which the bearing is steady"
+    )
+    drift_deadband: float = Field(
+        0.005, ge=0, description="|dū/dt| (per s) of an inward drift that turns it behind"
+    )
     frame_rate_hz: float = Field(10.0, gt=0)
 
     @model_validator(mode="after")
@@ -71,8 +85,13 @@ class PilotConfig(StrictModel):
         return self
 
     @property
-    def max_delay_frames(self) -> int:
-        return round(self.reaction_s[1] * self.frame_rate_hz)
+    def judge_frames(self) -> int:
+        return max(1, round(self.judge_s * self.frame_rate_hz))
+
+    @property
+    def memory_frames(self) -> int:
+        """How far back it must remember: its longest delay, then the bearing it judges by."""
+        return round(self.reaction_s[1] * self.frame_rate_hz) + self.judge_frames
 
 
 class ScriptedPilot:
@@ -89,21 +108,34 @@ class ScriptedPilot:
         self.turn = rng.uniform(*cfg.turn, num)
         self.bank = rng.uniform(*cfg.bank, num)
         # What the pilot saw over the last frames, newest first; nothing before the start.
-        self.seen = np.zeros((cfg.max_delay_frames + 1, num, len(STATE_FEATURES)))
+        self.seen = np.zeros((cfg.memory_frames + 1, num, len(STATE_FEATURES)))
         self.phase = np.full(num, CRUISE)
         self.side = np.zeros(num)
         self.out_of_view_s = np.zeros(num)
 
     def act(self, observation: np.ndarray) -> np.ndarray:
+        cfg = self.config
         self.seen = np.roll(self.seen, 1, axis=0)
         self.seen[0] = observation
-        perceived = self.seen[self.delay, np.arange(len(self.delay))]
+        rows = np.arange(len(self.delay))
+        perceived = self.seen[self.delay, rows]
+        before = self.seen[self.delay + cfg.judge_frames, rows]
         in_view = perceived[:, VISIBLE] > 0.5
-        # Seeing the obstacle (again) commits to turning away from its side of the image.
-        spotted = in_view & (self.phase != AVOID)
-        u = perceived[spotted, U]
-        self.side[spotted] = np.where(np.abs(u) < self.config.deadband, 1.0, -np.sign(u))
-        self.phase[in_view] = AVOID
+        drift = (perceived[:, U] - before[:, U]) / cfg.judge_s
+        colliding = (
+            in_view
+            & (before[:, VISIBLE] > 0.5)
+            & (np.abs(drift) < cfg.steady_rate)
+            & (perceived[:, SIZE] > before[:, SIZE])
+        )
+        # A collision course commits to turning away from the obstacle's side of the image,
+        # or behind it if its bearing drifts inward (module docstring).
+        spotted = colliding & (self.phase != AVOID)
+        u, inward = perceived[spotted, U], -drift[spotted]
+        away = np.where(np.abs(u) < cfg.deadband, 1.0, -np.sign(u))
+        behind = (np.abs(inward) > cfg.drift_deadband) & (np.sign(inward) == np.sign(u))
+        self.side[spotted] = np.where(behind, -away, away)
+        self.phase[spotted] = AVOID
         left = ~in_view & (self.phase == AVOID)
         self.phase[left], self.out_of_view_s[left] = HOLD, 0.0
         holding = self.phase == HOLD
