@@ -31,7 +31,7 @@ the first).
       context path directly instead of through the full-resolution bottleneck.
     * **Cheap where it can be**: depthwise-separable convolutions wherever the channel count
       is high enough for them to pay, BatchNorm (folded into the convolutions by ONNX Runtime)
-      and ReLU; ~0.2 M parameters, ~0.25 GMAC at 320×240.
+      and ReLU; 91 k parameters, 0.66 GMAC at 320×240.
 
 ``U2NetP`` — the strong learned baseline
     U²-Net's small configuration (Qin et al., "U²-Net: Going Deeper with Nested U-Structure for
@@ -126,7 +126,7 @@ class TopHats(nn.Module):
 class SmallTargetNet(nn.Module):
     """skydodge's saliency CNN for tiny flying obstacles (module docstring)."""
 
-    widths = (12, 16, 32, 64, 96, 128)  # full res, full res, 1/2, 1/4, 1/8, 1/16
+    widths = (12, 16, 32, 48, 64, 96)  # full res, full res, 1/2, 1/4, 1/8, 1/16
 
     def __init__(self) -> None:
         super().__init__()
@@ -134,23 +134,18 @@ class SmallTargetNet(nn.Module):
         self.top_hats = TopHats()
         self.full_res = nn.Sequential(ConvBNReLU(3 + TopHats.channels, w0), ConvBNReLU(w0, w1))
         self.half_res = nn.Sequential(ConvBNReLU(w1, w2, stride=2), SeparableConv(w2, w2))
-        self.quarter_res = nn.Sequential(
-            ConvBNReLU(w2, w3, stride=2), SeparableConv(w3, w3), SeparableConv(w3, w3)
-        )
+        self.quarter_res = nn.Sequential(ConvBNReLU(w2, w3, stride=2), SeparableConv(w3, w3))
         self.eighth_res = nn.Sequential(
             SeparableConv(w3, w4, stride=2), SeparableConv(w4, w4), SeparableConv(w4, w4, 2)
         )
         self.sixteenth_res = nn.Sequential(
-            SeparableConv(w4, w5, stride=2),
-            SeparableConv(w5, w5, 2),
-            SeparableConv(w5, w5, 4),
-            SeparableConv(w5, w5, 8),
+            SeparableConv(w4, w5, stride=2), SeparableConv(w5, w5, 2), SeparableConv(w5, w5, 4)
         )
         self.up_eighth = DecoderStage(w5, w4)
         self.up_quarter = DecoderStage(w4, w3)
         self.up_half = DecoderStage(w3, w2)
         self.up_full = DecoderStage(w2, w1)
-        self.head = nn.Sequential(SeparableConv(w1, w1), nn.Conv2d(w1, 1, 1))
+        self.head = nn.Sequential(ConvBNReLU(w1, w1), nn.Conv2d(w1, 1, 1))
         self.side_heads = nn.ModuleList(nn.Conv2d(w, 1, 1) for w in (w4, w3, w2))
 
     def forward(self, x: Tensor) -> list[Tensor]:
