@@ -81,3 +81,34 @@ def test_bad_maps_are_flagged_and_the_tracking_loop_coasts_through_them(saliency
     assert observer.extractions[0].problem == extraction.problem
     assert observer.tracker.confirmed[0] and observer.tracker.misses[0] == 1
     assert np.all(np.isfinite(observation)) and observation[0, 6] == 1.0
+
+
+def test_a_blob_cut_by_the_margin_is_a_partial_measurement():
+    saliency = np.zeros(SHAPE, np.float32)
+    saliency[20:26, 0:3] = 0.9  # cut by the left margin: u and O are the visible part's
+    saliency[0:2, 40:44] = 0.9  # cut by the top margin
+    saliency[40:43, 40:43] = 0.9  # whole
+    left, whole, top = extract(saliency, SHAPE).candidates  # by saliency mass: 18, 9, 8 px
+    assert (left.cut_u, left.cut_v, top.cut_u, top.cut_v, whole.cut) == (1, 0, 0, 1, 0)
+    np.testing.assert_allclose(left.measured(), [1.5 - 40, 23.0 - 30, np.nan])  # no ln O
+    np.testing.assert_allclose(top.measured(), [42.0 - 40, 1.0 - 30, np.nan])
+    np.testing.assert_allclose(whole.measured(), [41.5 - 40, 41.5 - 30, np.log(9)])
+    # Gated on (u, v) alone, u 6.5 px off (σ 2), with the cut's variance added across the margin.
+    centre, covariance = np.array([-45.0, -7.0, np.log(40.0)]), np.diag([4.0, 4.0, 0.1])
+    assert Gate(centre, covariance, 13.8).distances([left])[0] == pytest.approx(6.5**2 / 4)
+    loose = Gate(centre, covariance, 13.8, cut_variance=32.0)
+    assert loose.distances([left])[0] == pytest.approx(6.5**2 / 36) and loose.inside([left])[0]
+    assert not Gate(centre + np.array([0, 9, 0]), covariance, 13.8, cut_variance=32.0).inside(
+        [left]
+    )[0]
+
+
+def test_a_confirmed_track_re_acquires_a_jumped_target_within_its_radius_only():
+    saliency = np.zeros(SHAPE, np.float32)
+    saliency[20:30, 40:50] = 0.9  # 100 px centred at (5, -5): 25 px from the prediction
+    predicted, covariance = np.array([-20.0, -5.0, np.log(100.0)]), np.diag([4.0, 4.0, 0.1])
+    extraction = extract(saliency, SHAPE, Gate(predicted, covariance, 13.8, reacquire_px=30.0))
+    assert extraction.reacquired and extraction.chosen.pixels == 100
+    assert extract(saliency, SHAPE, Gate(predicted, covariance, 13.8, 20.0)).chosen is None
+    inside = Gate(np.array([5.0, -5.0, np.log(100.0)]), covariance, 13.8, reacquire_px=30.0)
+    assert not extract(saliency, SHAPE, inside).reacquired

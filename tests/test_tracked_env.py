@@ -44,6 +44,38 @@ def test_a_target_leaving_the_image_gives_the_goal_state_at_the_margin():
     assert observation[0, 2] == 0.0 and np.all(observation[0, 3:6] == 0.0)
 
 
+@pytest.mark.parametrize(("jump", "reacquired"), [(11, True), (13, False)])
+def test_a_track_that_loses_a_jumped_target_re_acquires_it_within_its_radius(jump, reacquired):
+    config = TrackerConfig(reacquire_sizes=3.0)  # 4×4 px: √O = 4, radius 12 px
+    observer = TrackedObserver((WIDTH, HEIGHT), MAX_BANK, 0.1, config)
+    for _ in range(5):
+        observer.observe_maps([square(30, 28)], [0.0], [0.0])
+    track_id = observer.tracker.track_id[0]
+    observer.observe_maps([square(30 + jump, 28)], [0.0], [0.0])
+    tracker, extraction = observer.tracker, observer.extractions[0]
+    assert extraction.reacquired == reacquired and tracker.track_id[0] == track_id
+    assert tracker.confirmed[0] and tracker.misses[0] == (0 if reacquired else 1)
+    u = tracker.image_state()[0][0, 0]
+    assert u == pytest.approx(32 + jump - WIDTH / 2, abs=0.5) if reacquired else abs(u + 8) < 1
+
+
+def test_a_target_cut_by_the_margin_updates_only_the_coordinate_along_it():
+    observer = TrackedObserver((WIDTH, HEIGHT), MAX_BANK, 0.1, TrackerConfig())
+    for _ in range(5):
+        observer.observe_maps([square(72, 28, side=6)], [0.0], [0.0])
+    before = observer.tracker.image_state()[0][0]
+    cut = np.zeros((HEIGHT, WIDTH), np.float32)
+    cut[30:36, 76:80] = 1.0  # the target slid 4 px right and 2 down, and is cut at the margin
+    observer.observe_maps([cut], [0.0], [0.0])
+    after = observer.tracker.image_state()[0][0]
+    assert observer.extractions[0].chosen.cut_u and observer.tracker.misses[0] == 0
+    assert after[1] - before[1] > 0.5  # v followed the blob
+    assert abs(after[0] - before[0]) < 1.0 and abs(after[2] - before[2]) < 0.05  # u, ln O held
+    fresh = TrackedObserver((WIDTH, HEIGHT), MAX_BANK, 0.1, TrackerConfig())
+    fresh.observe_maps([cut], [0.0], [0.0])
+    assert not fresh.tracker.active[0]  # a cut blob starts no track
+
+
 def test_the_wrapper_flies_avoid_vision_on_the_tracked_state_with_the_shipped_policy():
     env = TrackedObservationEnv(
         AvoidVisionEnv(EnvConfig(suite="smoke")), make_method("tophat"), TrackerConfig()

@@ -171,8 +171,19 @@ def test_a_confirmed_track_coasts_for_max_coast_frames_with_growing_covariance_t
     assert tracker.active[0] and not tracker.confirmed[0] and tracker.track_id[0] != track_id
 
 
+def test_a_track_pushed_behind_the_camera_is_deleted_not_handed_on_as_nan():
+    tracker = Tracker(TrackerConfig(confirm_hits=2, confirm_window=2), DT)
+    for _ in range(3):
+        step(tracker, True)
+    assert tracker.confirmed[0]
+    tracker.x[0, 2] = -1e-3  # what a large innovation can do to c = 1/√O
+    tracker.update(np.full((1, 3), np.nan))
+    assert not tracker.active[0] and not tracker.confirmed[0]
+    assert np.all(np.isfinite(tracker.image_state()[0]))
+
+
 def test_time_to_collision_of_a_target_on_the_axis():
-    tracker = Tracker(TrackerConfig(), DT, num=2)
+    tracker = Tracker(TrackerConfig(size_noise=0.08), DT, num=2)  # exact sizes, trusted as such
     range_m = np.array([[100.0], [50.0]]) + np.array([[-10.0], [10.0]]) * np.arange(60) * DT
     pixels = (FOCAL * 2.0 / range_m) ** 2  # closing at 10 m/s from 100 m; receding from 50 m
     for k in range(50):

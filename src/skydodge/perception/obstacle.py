@@ -17,6 +17,25 @@
    the threshold: a long, thin aircraft becomes its body and a few one-pixel fragments along
    its wings, and a fragment that happens to lie nearer the predicted centre is not the
    target, as its size says. Without a track, the strongest candidate.
+4. *Blobs at the border are partial measurements.* A blob that touches the image's left or
+   right margin is cut there: its pixel count ``O`` is the visible part's, which shrinks as the
+   target leaves, and its centre ``u`` is the visible part's, up to about half the target's
+   size inside the whole target's centre, while its ``v`` (along the margin) is still good.
+   Such a blob does not measure ``ln O`` (:meth:`Candidate.measured`: NaN), and its ``u`` is
+   taken with the extra variance ``Gate.cut_variance`` (the tracker sets it from the
+   predicted size, ``tracker.py``); likewise ``v`` for the top or bottom margin. Read as the
+   target's, the shrinking size would be a receding target, and the centre held at the
+   margin a stopping one; dropped altogether, the centre would let the track run off beyond
+   the margin while the target is still half in view, which the visible part rules out.
+5. *Re-acquisition.* A confirmed track whose gate holds no candidate, while full (uncut)
+   candidates lie within the gate's ``reacquire_px`` of the predicted centre, takes the one of
+   them nearest to its predicted measurement, as in step 3, flagged ``reacquired``; the
+   tracker restarts its state there (``tracker.py``). Near the closest approach a target's
+   bearing and size change fastest, the prediction lags it by a good part of its own size, and
+   the innovation gate, sized by the filter's confidence, can reject the very target it
+   follows; the radius therefore scales with the predicted size of the blob
+   (``TrackerConfig.reacquire_sizes``), so clutter spots of a few pixels rarely fall inside
+   the radius of a small, distant target's track.
 
 A map that is empty, wrongly shaped, not floating point, or holds NaN or infinite values is not
 used: :func:`extract` flags it (``problem``) and returns no obstacle, so the tracker coasts and a
@@ -41,13 +60,16 @@ def detection_threshold(saliency: np.ndarray) -> float:
 @dataclass(frozen=True)
 class Blobs:
     """The blobs of a map as arrays, strongest first. ``x, y``: saliency-weighted centroids in
-    pixels from the top-left corner (x right, y down, pixel centres at i + ½)."""
+    pixels from the top-left corner (x right, y down, pixel centres at i + ½); ``cut_x``
+    (``cut_y``): the blob touches the left or right (top or bottom) margin."""
 
     x: np.ndarray
     y: np.ndarray
     pixels: np.ndarray
     peak: np.ndarray
     mass: np.ndarray
+    cut_x: np.ndarray
+    cut_y: np.ndarray
 
     def __len__(self) -> int:
         return len(self.x)
@@ -70,55 +92,90 @@ def label_blobs(saliency: np.ndarray, threshold: float | None = None) -> Blobs:
     pixels = np.bincount(label, minlength=n)
     peak = np.zeros(n)
     np.maximum.at(peak, label, values)
+    height, width = saliency.shape
+    cut_x = np.bincount(label, (cols == 0) | (cols == width - 1), n) > 0
+    cut_y = np.bincount(label, (rows == 0) | (rows == height - 1), n) > 0
     order = np.lexsort((-mass, -peak))
-    return Blobs(x[order], y[order], pixels[order], peak[order], mass[order])
+    return Blobs(
+        x[order], y[order], pixels[order], peak[order], mass[order], cut_x[order], cut_y[order]
+    )
 
 
 @dataclass(frozen=True)
 class Candidate:
-    """One blob in the method's image coordinates: centre ``(u, v)`` px, ``pixels`` = O."""
+    """One blob in the method's image coordinates: centre ``(u, v)`` px, ``pixels`` = O;
+    ``cut_u`` (``cut_v``): it touches the left or right (top or bottom) margin (module doc,
+    step 4)."""
 
     u: float
     v: float
     pixels: int
     peak: float
     mean: float
+    cut_u: bool = False
+    cut_v: bool = False
+
+    @property
+    def cut(self) -> bool:
+        """The blob touches a margin, so it is a partial measurement."""
+        return self.cut_u or self.cut_v
+
+    def measured(self) -> np.ndarray:
+        """``(u, v, ln O)`` with NaN for what the blob does not measure (module doc, step 4)."""
+        return np.array([self.u, self.v, np.nan if self.cut else np.log(self.pixels)])
 
 
 @dataclass(frozen=True)
 class Gate:
     """Where a track expects its obstacle: the predicted measurement, ``(u, v)`` or
     ``(u, v, ln O)``, and its innovation covariance (2×2 or 3×3); a candidate is inside if the
-    ``d²`` of its centre ``(u, v)`` alone is at most ``threshold``."""
+    ``d²`` of its centre ``(u, v)`` alone is at most ``threshold``. Distances are over what a
+    candidate measures, with ``cut_variance`` (px²) added to a coordinate across a margin that
+    cuts it (module doc, step 4). ``reacquire_px``: the radius around the predicted centre
+    within which a full candidate re-acquires the track when none is inside (step 5; 0:
+    never)."""
 
     centre: np.ndarray
     covariance: np.ndarray
     threshold: float
+    reacquire_px: float = 0.0
+    cut_variance: float = 0.0
 
     def distances(self, candidates: list[Candidate]) -> np.ndarray:
         """Squared Mahalanobis distance of each candidate from the gate's centre, over every
         dimension of the gate."""
-        return _distances(candidates, self.centre, self.covariance)
+        return self._distances(candidates, len(self.centre))
 
     def inside(self, candidates: list[Candidate]) -> np.ndarray:
         """Which candidates' centres ``(u, v)`` lie inside the gate."""
-        return _distances(candidates, self.centre[:2], self.covariance[:2, :2]) <= self.threshold
+        return self._distances(candidates, 2) <= self.threshold
 
-
-def _distances(candidates: list[Candidate], centre: np.ndarray, covariance: np.ndarray):
-    measured = np.array([[c.u, c.v, np.log(c.pixels)] for c in candidates]).reshape(-1, 3)
-    offsets = measured[:, : len(centre)] - centre
-    return np.einsum("ni,ij,nj->n", offsets, np.linalg.inv(covariance), offsets)
+    def _distances(self, candidates: list[Candidate], dims: int) -> np.ndarray:
+        """``d²`` over the first ``dims`` dimensions of the gate, each candidate over those it
+        measures (the marginal), a cut coordinate with ``cut_variance`` added."""
+        distances = np.zeros(len(candidates))
+        for i, candidate in enumerate(candidates):
+            offset = candidate.measured()[:dims] - self.centre[:dims]
+            covariance = self.covariance[:dims, :dims].copy()
+            covariance[[0, 1], [0, 1]] += self.cut_variance * np.array(
+                [candidate.cut_u, candidate.cut_v]
+            )
+            known = np.isfinite(offset)
+            inverse = np.linalg.inv(covariance[np.ix_(known, known)])
+            distances[i] = offset[known] @ inverse @ offset[known]
+        return distances
 
 
 @dataclass(frozen=True)
 class Extraction:
     """What one map gave: every candidate (strongest first), the one chosen as the obstacle
-    (None: no obstacle found, or the map was not used) and, for a map that was not used, why."""
+    (None: no obstacle found, or the map was not used), for a map that was not used, why, and
+    whether the chosen one re-acquires its track from outside the gate (module doc, step 5)."""
 
     candidates: list[Candidate]
     chosen: Candidate | None
     problem: str | None = None
+    reacquired: bool = False
 
 
 def check_map(saliency: object, shape: tuple[int, int]) -> str | None:
@@ -142,9 +199,24 @@ def candidates_of(saliency: np.ndarray) -> list[Candidate]:
     blobs = label_blobs(np.clip(saliency, 0.0, 1.0))
     height, width = saliency.shape
     return [
-        Candidate(float(x - width / 2), float(y - height / 2), int(n), float(p), float(m / n))
-        for x, y, n, p, m in zip(
-            blobs.x, blobs.y, blobs.pixels, blobs.peak, blobs.mass, strict=True
+        Candidate(
+            float(x - width / 2),
+            float(y - height / 2),
+            int(n),
+            float(p),
+            float(m / n),
+            bool(cx),
+            bool(cy),
+        )
+        for x, y, n, p, m, cx, cy in zip(
+            blobs.x,
+            blobs.y,
+            blobs.pixels,
+            blobs.peak,
+            blobs.mass,
+            blobs.cut_x,
+            blobs.cut_y,
+            strict=True,
         )
     ]
 
@@ -160,11 +232,31 @@ def choose(candidates: list[Candidate], gate: Gate | None) -> Candidate | None:
     return candidates[nearest] if np.isfinite(distances[nearest]) else None
 
 
+def reacquire(candidates: list[Candidate], gate: Gate) -> Candidate | None:
+    """Among the full candidates within ``gate.reacquire_px`` of its centre, the one nearest to
+    the predicted measurement, as :func:`choose` (module doc, step 5); call it when
+    :func:`choose` found none inside the gate."""
+    offsets = np.array([[c.u, c.v] for c in candidates]) - gate.centre[:2]
+    near = np.hypot(*offsets.T) <= gate.reacquire_px
+    near &= ~np.array([c.cut for c in candidates])
+    distances = np.where(near, gate.distances(candidates), np.inf)
+    nearest = int(np.argmin(distances))
+    return candidates[nearest] if np.isfinite(distances[nearest]) else None
+
+
+def select(candidates: list[Candidate], gate: Gate | None) -> Extraction:
+    """The extraction of a valid map's candidates (module doc, steps 3–5)."""
+    chosen = choose(candidates, gate)
+    if chosen is None and gate is not None and candidates:
+        chosen = reacquire(candidates, gate)
+        return Extraction(candidates, chosen, reacquired=chosen is not None)
+    return Extraction(candidates, chosen)
+
+
 def extract(saliency: object, shape: tuple[int, int], gate: Gate | None = None) -> Extraction:
     """Candidates and the obstacle of one map of the given ``(height, width)``; a map that cannot
     be used is flagged, not raised (module doc)."""
     problem = check_map(saliency, shape)
     if problem is not None:
         return Extraction([], None, problem)
-    candidates = candidates_of(saliency)
-    return Extraction(candidates, choose(candidates, gate))
+    return select(candidates_of(saliency), gate)

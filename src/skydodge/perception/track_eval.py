@@ -10,10 +10,14 @@ sees every frame, and one from which ``drop_fraction`` of the frames are taken a
     centre lies in the target's box grown by 3 px (the detection metrics' rule).
 ``pred_rmse_px``
     RMS error of the track's 0.5-s-ahead predicted ``(u, v)`` (where the camera will see it,
-    ``TrackedObserver.trajectory``) against the true centre 0.5 s later, over the frames
-    where the track is held and the target covers ≥ 4 px then; ``pred_rmse_hold_px`` is the
-    same for holding the last raw detection, ``pred_rmse_ratio`` the first over the second
-    (below 1: the filter beats holding).
+    ``TrackedObserver.trajectory``, held inside the image) against the true centre 0.5 s
+    later, over the frames where the track is held now and the target, 0.5 s later, covers
+    ≥ 4 px and lies wholly in the image (its box clear of the margin). The true centre is that
+    of the target's visible coverage, so for a target cut by the margin it is not the target's
+    centre, which is what the filter predicts; those frames are left out, and counted in
+    ``pred_frames_cut``. ``pred_rmse_hold_px`` is the same, on the same frames, for holding the
+    last raw detection, ``pred_rmse_ratio`` the first over the second (below 1: the filter
+    beats holding).
 ``pred_rmse_drop30_px``
     ``pred_rmse_px`` of the observer that lost ``drop_fraction`` of its frames.
 ``ttc_rel_err_median``
@@ -197,6 +201,7 @@ class TrackingEvaluation:
         self.steps = round(HORIZON_S * config.frame_rate_hz)
         self.frames = 0
         self.held: list[bool] = []  # frames with the target ≥ MIN_PIXELS
+        self.cut = 0  # held frames left out of the prediction errors: the target cut later
         self.errors: dict[str, list[float]] = {"track": [], "hold": [], "drop": []}
         self.ttc_errors: list[float] = []
         self.false_tracks = 0
@@ -208,6 +213,7 @@ class TrackingEvaluation:
         records = {"track": _Record.empty(), "drop": _Record.empty()}
         ids: dict[str, set] = {"track": set(), "drop": set()}
         truths, hold, ttc_true, last = [], [], [], np.full(2, np.nan)
+        width, height = self.config.camera.width, self.config.camera.height
         for frame in frames:
             saliency = source(frame.image, frame.truth)
             attitude = ([frame.roll], [frame.heading_offset], [frame.pitch])
@@ -220,20 +226,26 @@ class TrackingEvaluation:
             hold.append(last)
             records["track"].add(full, frame.truth, ids["track"])
             records["drop"].add(lossy, frame.truth, ids["drop"])
-            truths.append((frame.truth.pixels, frame.truth.centre_uv.copy()))
+            box = frame.truth.bbox
+            whole = box is not None and box[0] > 0 and box[1] > 0
+            whole = whole and box[2] < width and box[3] < height
+            truths.append((frame.truth.pixels, frame.truth.centre_uv.copy(), whole))
             ttc_true.append(frame.ttc_true_s)
         self._score(records, truths, hold, ttc_true)
 
     def _score(self, records, truths, hold, ttc_true) -> None:
-        pixels = np.array([p for p, _ in truths])
-        centre = np.array([c for _, c in truths])
+        pixels = np.array([p for p, _, _ in truths])
+        centre = np.array([c for _, c, _ in truths])
+        whole = np.array([w for _, _, w in truths])
         track = records["track"]
         held = np.array(track.held)
         self.frames += len(pixels)
         self.held += list(held[pixels >= MIN_PIXELS])
         self.false_tracks += track.false_tracks
-        later = np.zeros(len(pixels), bool)
-        later[: -self.steps] = pixels[self.steps :] >= MIN_PIXELS
+        visible, later = np.zeros((2, len(pixels)), bool)
+        visible[: -self.steps] = pixels[self.steps :] >= MIN_PIXELS
+        later[: -self.steps] = visible[: -self.steps] & whole[self.steps :]
+        self.cut += int(np.sum(held & visible & ~later))
         target = np.roll(centre, -self.steps, axis=0)
         for name, record, predicted in (
             ("track", track, track.predicted),
@@ -271,6 +283,7 @@ class TrackingEvaluation:
             "frames": self.frames,
             "frames_target_4px": len(self.held),
             "pred_frames": len(self.errors["track"]),
+            "pred_frames_cut": self.cut,
             "ttc_frames": len(self.ttc_errors),
             "false_tracks": self.false_tracks,
             "drop_fraction": self.drop_fraction,

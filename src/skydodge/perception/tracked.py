@@ -117,14 +117,28 @@ class TrackedObserver:
             else extract(saliency, shape, self.tracker.gate(row))
             for row, saliency in enumerate(maps)
         ]
-        self.tracker.update(np.array([measurement(e.chosen) for e in self.extractions]))
+        self.tracker.update(
+            np.array([measurement(e.chosen) for e in self.extractions]),
+            np.array([e.reacquired for e in self.extractions]),
+            np.array(
+                [(e.chosen.cut_u, e.chosen.cut_v) if e.chosen else (0, 0) for e in self.extractions]
+            ),
+        )
         return self._observation(roll, heading_offset)
 
     def trajectory(self, horizon_s: float) -> np.ndarray:
         """Where the camera will see each track's target at each of the next frames (N, K, 2):
         :meth:`Tracker.trajectory` held inside the image, since what the camera sees of a target
-        that straddles or passes the margin lies at the margin, never beyond it."""
-        return np.clip(self.tracker.trajectory(horizon_s), -self._half, self._half)
+        that straddles or passes the margin lies at the margin, never beyond it. A point beyond
+        it is taken back to where the path from the track's centre to it crosses the margin:
+        the target leaves the image there (clipping each coordinate alone would send a target
+        predicted to pass beside the camera, far off in both, to a corner)."""
+        start = self.tracker.image_state()[0][:, None, :2]
+        offset = self.tracker.trajectory(horizon_s) - start
+        margin = np.where(offset > 0, self._half, -self._half) - start
+        room = np.divide(margin, offset, out=np.full_like(offset, np.inf), where=offset != 0)
+        reach = np.clip(room.min(axis=-1, keepdims=True), 0.0, 1.0)
+        return np.clip(start + reach * offset, -self._half, self._half)
 
     @property
     def in_view(self) -> np.ndarray:

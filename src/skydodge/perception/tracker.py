@@ -17,7 +17,8 @@ State and model
     a real target's pixel count grows faster than ``1/x²`` in the last seconds (its aspect
     changes as it sweeps past, and thin wings cross the detection threshold), so ``c`` is not
     quite linear there: 0.5-s prediction RMSE 11.6 px against 12.7 (CV in the image), median
-    τ error 0.23 against 0.41, on 20 ``validation`` encounters with the truth-noise source.
+    τ error 0.23 against 0.41, on 20 ``validation`` encounters with the truth-noise source
+    (scored then on every frame, targets cut by the margin included; ``track_eval.py``).
 
     Why ``O``: the pixel count is what the detector measures, and ``√O ∝ 1/x`` holds for any
     shape seen from a fixed aspect; a flapping bird or a turning aircraft changes its area,
@@ -46,13 +47,31 @@ Measurement
     target's size: a blob's centre is good to a fraction of a pixel when it is small, and
     wanders with the segmentation of its outline when it is large, by an amount that grows
     with its linear size: ``σ_uv² = σ₀² + k²·O``; its pixel count is wrong by about its
-    boundary pixels, whose share falls as ``1/√O``: ``σ_s² = s₀² + c_b²/O``.
+    boundary pixels, whose share falls as ``1/√O``: ``σ_s² = s₀² + c_b²/O``. The floor ``s₀``
+    is large (0.6: the area good to a factor of about 1.8) because what the detector counts is
+    not the geometric ``O``: a target's area changes several-fold with its aspect as it sweeps
+    past, and the share of it above the threshold grows with its size, so the count grows
+    faster than ``1/x²`` near the closest approach. Trusted more, it reads as a faster approach
+    (a short τ) and bends the predicted path early: on 20 ``validation`` encounters (truth-noise
+    source) the 0.5-s prediction RMSE is 8.0 px with ``s₀ = 0.08``, 5.7 with 0.4, 4.9 with 0.6.
+
+    A blob cut by the image's margin is a *partial* measurement (``obstacle.py``, step 4): its
+    ``ln O`` is NaN in ``z`` and the update uses ``(u, v)`` alone (the exact marginal: their
+    rows of ``H`` and block of ``R``, ``R`` at the predicted size), and the coordinate across
+    the margin carries the extra variance ``(k_cut·√Ô)²``, ``√Ô`` the predicted linear size:
+    the visible part's centre lies up to about half the target inside the whole target's.
 
 Track life
     A detection with no track starts a *tentative* track: the measured ``(u, v, ln O)`` with
     zero image rates and wide rate uncertainty, carried into size units through ``h⁻¹``. It is
     *confirmed* once it has ``confirm_hits`` (M) detections within its first ``confirm_window``
-    (N) frames, and dropped as soon as M can no longer be reached. A confirmed track *coasts*
+    (N) frames, and dropped as soon as M can no longer be reached. Only a full measurement
+    starts a track; a partial one updates, and counts as a detection of, a track that exists.
+    A confirmed track whose gate is empty while a full detection lies within
+    ``reacquire_sizes`` predicted blob sizes ``√O`` of its predicted centre is *re-acquired*
+    (``obstacle.py``, step 5): it keeps its identity, and its state restarts at that detection
+    (its noise ``R``) with the predicted image rates and their covariance, since the rates
+    were right and the position lagged. A confirmed track *coasts*
     through missed frames (prediction only) and is deleted at the ``max_coast + 1``-th miss in
     a row, or as soon as it is predicted to have passed the camera's plane (``c ≤ 0``). Only
     confirmed tracks are reported.
@@ -90,7 +109,7 @@ class TrackerConfig(StrictModel):
     centroid_noise_per_sqrt_px: float = Field(
         0.08, ge=0, description="k: the centre's noise grows as k·√O"
     )
-    size_noise: float = Field(0.08, gt=0, description="s₀ of ln O")
+    size_noise: float = Field(0.6, gt=0, description="s₀ of ln O (module docstring)")
     size_noise_boundary: float = Field(0.5, ge=0, description="c_b: ln O's noise grows as c_b/√O")
     initial_speed_px_s: float = Field(40.0, gt=0, description="σ of u̇, v̇ at initiation")
     initial_size_rate_s: float = Field(0.5, gt=0, description="σ of d ln O/dt at initiation, 1/s")
@@ -99,6 +118,12 @@ class TrackerConfig(StrictModel):
     max_coast: int = Field(10, ge=0, description="missed frames a confirmed track coasts")
     gate_chi2: float = Field(13.8, gt=0, description="gate on d² of (u, v); 13.8: 99.9 %, 2 dof")
     ttc_sigmas: float = Field(2.0, gt=0, description="closing speed / its σ that counts as closing")
+    reacquire_sizes: float = Field(
+        3.0, ge=0, description="re-acquisition radius in predicted blob sizes √O; 0: never"
+    )
+    cut_noise_sizes: float = Field(
+        0.5, ge=0, description="k_cut: σ added across the margin to a cut blob's centre, in √O"
+    )
 
     @model_validator(mode="after")
     def _window_holds_the_hits(self) -> TrackerConfig:
@@ -135,11 +160,11 @@ def measurement_noise(config: TrackerConfig, pixels: np.ndarray) -> np.ndarray:
 
 
 def measurement(candidate: Candidate | None) -> np.ndarray:
-    """``z = (u, v, ln O)`` of a chosen blob; NaNs for no detection (what :meth:`Tracker.update`
-    takes)."""
+    """``z = (u, v, ln O)`` of a chosen blob, NaN where it measures nothing (a blob cut by the
+    margin) and NaNs for no detection (what :meth:`Tracker.update` takes)."""
     if candidate is None:
         return np.full(DIM_Z, np.nan)
-    return np.array([candidate.u, candidate.v, np.log(candidate.pixels)])
+    return candidate.measured()
 
 
 def to_image(x: np.ndarray) -> np.ndarray:
@@ -247,7 +272,7 @@ class Tracker:
             G = rotation_in_state(np.asarray(rotation, float)[rows], self.focal_px)
             x, P = np.einsum("nij,nj->ni", G, x), G @ P @ G.transpose(0, 2, 1)
         self.x[rows], self.P[rows] = x, P
-        self.reset(rows & (self.x[:, 2] <= 0.0))  # passed the camera's plane
+        self.reset(rows & ~self._in_domain())  # e.g. passed the camera's plane
 
     def gate(self, row: int) -> Gate | None:
         """Where the track at ``row`` expects its next detection; None without a track."""
@@ -257,42 +282,81 @@ class Tracker:
         H = image_jacobian(x)[:DIM_Z]
         noise = measurement_noise(self.config, 1 / x[2] ** 2)
         innovation = H @ self.P[row] @ H.T + noise
-        return Gate(to_image(x)[:DIM_Z], innovation, self.config.gate_chi2)
+        reacquire = self.config.reacquire_sizes / x[2] if self.confirmed[row] else 0.0  # k·√O
+        cut = float(self.config.cut_noise_sizes**2 / x[2] ** 2)
+        return Gate(to_image(x)[:DIM_Z], innovation, self.config.gate_chi2, float(reacquire), cut)
 
-    def update(self, z: np.ndarray) -> None:
-        """Fold in this frame's measurements ``z`` (N, 3), NaN rows for none, and run the track
-        life (module docstring): update, initiate, confirm, coast, delete."""
+    def update(
+        self, z: np.ndarray, restart: np.ndarray | None = None, cut: np.ndarray | None = None
+    ) -> None:
+        """Fold in this frame's measurements ``z`` (N, 3), NaN rows for none and NaN entries for
+        what a partial one does not measure, and run the track life (module docstring):
+        update, initiate, confirm, re-acquire, coast, delete. ``restart`` (N,) marks the
+        detections that re-acquire their confirmed track (:attr:`Extraction.reacquired`),
+        ``cut`` (N, 2) those whose ``u`` or ``v`` is cut by a margin (:class:`Candidate`)."""
         z = np.asarray(z, float).reshape(self.num, DIM_Z)
-        detected = np.all(np.isfinite(z), axis=1)
-        fuse = detected & self.active
+        cut = np.zeros((self.num, 2), bool) if cut is None else np.asarray(cut, bool)
+        full = np.all(np.isfinite(z), axis=1)
+        detected = np.any(np.isfinite(z), axis=1)
+        restart = full & self.confirmed & (False if restart is None else np.asarray(restart))
+        fuse = detected & self.active & ~restart
         if fuse.any():
-            self._fuse(fuse, z[fuse])
-        start = detected & ~self.active
+            self._fuse(fuse, z[fuse], cut[fuse])
+        if restart.any():
+            self._restart(restart, z[restart])
+        start = full & ~self.active
         if start.any():
             self._initiate(start, z[start])
         old = self.active & ~start
         self.age[old] += 1
-        self.hits[fuse] += 1
-        self.misses[fuse] = 0
+        self.hits[fuse | restart] += 1
+        self.misses[fuse | restart] = 0
         self.misses[old & ~detected] += 1
         cfg = self.config
         self.confirmed |= self.active & (self.hits >= cfg.confirm_hits)
         hopeless = ~self.confirmed & (self.hits + cfg.confirm_window - self.age < cfg.confirm_hits)
         lost = self.confirmed & (self.misses > cfg.max_coast)
-        self.reset(self.active & (hopeless | lost))
+        self.reset(self.active & (hopeless | lost | ~self._in_domain()))
 
-    def _fuse(self, rows: np.ndarray, z: np.ndarray) -> None:
-        """The extended Kalman update of the tracks at ``rows`` (Joseph form, as filterpy)."""
+    def _in_domain(self) -> np.ndarray:
+        """Rows whose state the model can express: finite, and in front of the camera
+        (``c > 0``). An update with a large innovation can push ``c`` through zero, a
+        prediction can carry a passing target behind the camera; such a track is deleted,
+        never handed on as NaN."""
+        return np.all(np.isfinite(self.x), axis=1) & (self.x[:, 2] > 0.0)
+
+    def _fuse(self, rows: np.ndarray, z: np.ndarray, cut: np.ndarray) -> None:
+        """The extended Kalman update of the tracks at ``rows`` (Joseph form, as filterpy), each
+        over the components its measurement has, a cut coordinate's noise raised (module
+        docstring)."""
         x, P = self.x[rows], self.P[rows]
-        R = measurement_noise(self.config, np.exp(z[:, 2]))
+        predicted = to_image(x)[:, :DIM_Z]
+        known = np.isfinite(z)
+        R = measurement_noise(self.config, np.exp(np.where(known[:, 2], z[:, 2], predicted[:, 2])))
+        R[:, [0, 1], [0, 1]] += cut * (self.config.cut_noise_sizes**2 / x[:, 2:3] ** 2)
         H = image_jacobian(x)[:, :DIM_Z]
-        innovation = z - to_image(x)[:, :DIM_Z]
-        PHt = P @ H.transpose(0, 2, 1)
-        S = H @ PHt + R
-        K = PHt @ np.linalg.inv(S)
-        self.x[rows] = x + np.einsum("nij,nj->ni", K, innovation)
-        I_KH = np.eye(DIM_X) - K @ H
-        self.P[rows] = I_KH @ P @ I_KH.transpose(0, 2, 1) + K @ R @ K.transpose(0, 2, 1)
+        for pattern in np.unique(known, axis=0):
+            group = np.all(known == pattern, axis=1)
+            Hg, Rg = H[group][:, pattern], R[group][:, pattern][:, :, pattern]
+            innovation = (z[group] - predicted[group])[:, pattern]
+            PHt = P[group] @ Hg.transpose(0, 2, 1)
+            K = PHt @ np.linalg.inv(Hg @ PHt + Rg)
+            x[group] += np.einsum("nij,nj->ni", K, innovation)
+            I_KH = np.eye(DIM_X) - K @ Hg
+            P[group] = I_KH @ P[group] @ I_KH.transpose(0, 2, 1) + K @ Rg @ K.transpose(0, 2, 1)
+        self.x[rows], self.P[rows] = x, P
+
+    def _restart(self, rows: np.ndarray, z: np.ndarray) -> None:
+        """Re-acquired tracks at ``rows``: their state at the detections ``z`` with the
+        predicted image rates (module docstring, track life)."""
+        y, P_y = _image_moments(self.x[rows], self.P[rows])
+        y[:, :DIM_Z] = z
+        P_image = np.zeros_like(P_y)
+        P_image[:, :3, :3] = measurement_noise(self.config, np.exp(z[:, 2]))
+        P_image[:, 3:, 3:] = P_y[:, 3:, 3:]
+        x = from_image(y)
+        J = np.linalg.inv(image_jacobian(x))  # ∂x/∂y
+        self.x[rows], self.P[rows] = x, J @ P_image @ J.transpose(0, 2, 1)
 
     def _initiate(self, rows: np.ndarray, z: np.ndarray) -> None:
         """Tentative tracks at ``rows`` from first detections ``z`` (module docstring)."""
