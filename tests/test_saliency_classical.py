@@ -81,3 +81,32 @@ def test_predict_with_the_shipped_cnn_writes_a_map_of_the_image_size(tmp_path):
     result = runner.invoke(app, [*args, "--method", "cnn"])
     assert result.exit_code == 0, result.output
     assert cv2.imread(str(tmp_path / "o" / "a.png"), cv2.IMREAD_UNCHANGED).shape == (50, 70)
+
+
+def test_compare_tables_runs_on_one_dataset_and_refuses_mixed_ones(tmp_path):
+    import json
+
+    from skydodge.perception.saliency.metrics import SaliencyEvaluator
+
+    def results(method: str, frames: int) -> str:
+        evaluator = SaliencyEvaluator()
+        for _ in range(frames):
+            mask = np.zeros((20, 20), bool)
+            mask[5:9, 5:9] = True
+            evaluator.step(mask.astype(np.float32) * 0.9, mask)
+        path = tmp_path / f"{method}-{frames}.json"
+        path.write_text(json.dumps(evaluator.results(method)))
+        return str(path)
+
+    table = tmp_path / "table.md"
+    args = ["detector", "compare", "--results", results("a", 2), "--results", results("b", 2)]
+    result = runner.invoke(app, [*args, "--markdown", str(table)])
+    assert result.exit_code == 0, result.output
+    rows = [
+        line
+        for line in table.read_text().splitlines()
+        if line.startswith("| a") or line.startswith("| b")
+    ]
+    assert len(rows) == 2 and "| 1.000 |" in rows[0]
+    mixed = ["detector", "compare", "--results", results("a", 2), "--results", results("c", 3)]
+    assert isinstance(runner.invoke(app, mixed).exception, PerceptionError)

@@ -138,6 +138,34 @@ def detector_predict(
     console.print(f"wrote {len(paths)} saliency maps to {out}")
 
 
+@detector_app.command("compare")
+def detector_compare(
+    results: Annotated[
+        list[Path], typer.Option("--results", help="JSON files of `detector eval` (repeat).")
+    ],
+    plot: Annotated[Path | None, typer.Option(help="Precision–recall and F curves (.png).")] = None,
+    markdown: Annotated[Path | None, typer.Option(help="The table of every method (.md).")] = None,
+) -> None:
+    """One table and one figure from several `detector eval` runs on the same dataset."""
+    methods = []
+    for path in results:
+        try:
+            payload = json.loads(path.read_text())
+        except (OSError, ValueError) as error:
+            raise PerceptionError(f"cannot read results {path}: {error}") from None
+        methods += payload if isinstance(payload, list) else [payload]
+    counts = {json.dumps({b: g["frames"] for b, g in m["by_size"].items()}) for m in methods}
+    if len(counts) > 1:
+        raise PerceptionError("these results come from different datasets (frame counts differ)")
+    print_results(methods, "the same dataset")
+    if plot:
+        plot_curves(methods, plot)
+        console.print(f"wrote {plot}")
+    if markdown:
+        atomic_write_text(markdown, markdown_table(methods))
+        console.print(f"wrote {markdown}")
+
+
 def _detectors(methods: list[str], weights: list[Path]):
     """Each method, the learned ones taking ``weights`` in order (the shipped ones after)."""
     from skydodge.perception.saliency import LEARNED, make_method
