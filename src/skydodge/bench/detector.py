@@ -33,10 +33,12 @@ def frames(count: int = 8) -> list[np.ndarray]:
     from skydodge.sim.world import EncounterWorld
 
     suite = generate_suite("bench", count, seed=5)
-    world = EncounterWorld(list(suite))
+    camera = PinholeCamera()
+    world = EncounterWorld(camera)
+    world.reset(suite.encounters)
     for _ in range(150):  # 15 s into the encounters: intruders in view, at various sizes
         world.step(world.mission_heading, np.zeros(len(suite)))
-    renderer = Renderer(PinholeCamera(), seed=0)
+    renderer = Renderer(camera, seed=0)
     return [renderer.render(scene)[0] for scene in world.scenes()]
 
 
