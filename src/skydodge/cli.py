@@ -137,6 +137,14 @@ def sim_render(
     console.print(f"wrote {out}")
 
 
+def report_figures(results: dict, title: str, json_out: Path | None) -> None:
+    """A benchmark's figures: as a table, and as JSON when asked."""
+    print_summary(results, title)
+    if json_out:
+        atomic_write_text(json_out, json.dumps(results, indent=2))
+        console.print(f"wrote {json_out}")
+
+
 @bench_app.command("sim")
 def bench_sim(
     json_out: Annotated[Path | None, typer.Option("--json", help="Write the figures here.")] = None,
@@ -146,10 +154,7 @@ def bench_sim(
     from skydodge.bench.sim import run_sim_benchmark
 
     results = run_sim_benchmark(seconds, progress=True)
-    print_summary(results, "skydodge bench sim")
-    if json_out:
-        atomic_write_text(json_out, json.dumps(results, indent=2))
-        console.print(f"wrote {json_out}")
+    report_figures(results, "skydodge bench sim", json_out)
 
 
 @bench_app.command("detector")
@@ -161,10 +166,7 @@ def bench_detector(
     from skydodge.bench.detector import run_detector_benchmark
 
     results = run_detector_benchmark(seconds, progress=True)
-    print_summary(results, "skydodge bench detector")
-    if json_out:
-        atomic_write_text(json_out, json.dumps(results, indent=2))
-        console.print(f"wrote {json_out}")
+    report_figures(results, "skydodge bench detector", json_out)
 
 
 @bench_app.command("pipeline")
@@ -183,10 +185,7 @@ def bench_pipeline(
 
     spec = validate(AgentSpec, {"name": agent, "policy": policy}, "command-line options")
     results = run_pipeline_benchmark(spec, suite_encounters=encounters, progress=True)
-    print_summary(results, f"skydodge bench pipeline — {agent}")
-    if json_out:
-        atomic_write_text(json_out, json.dumps(results, indent=2))
-        console.print(f"wrote {json_out}")
+    report_figures(results, f"skydodge bench pipeline — {agent}", json_out)
 
 
 def main() -> None:

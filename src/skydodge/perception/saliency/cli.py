@@ -101,12 +101,7 @@ def detector_eval(
     payload = results[0] if len(results) == 1 else results
     atomic_write_text(json_out, json.dumps(payload, indent=1))
     print_results(results, f"{data} ({len(frames)} frames)")
-    if plot:
-        plot_curves(results, plot)
-        console.print(f"wrote {plot}")
-    if markdown:
-        atomic_write_text(markdown, markdown_table(results))
-        console.print(f"wrote {markdown}")
+    write_comparison(results, plot, markdown)
     console.print(f"wrote {json_out}")
 
 
@@ -158,11 +153,16 @@ def detector_compare(
     if len(counts) > 1:
         raise PerceptionError("these results come from different datasets (frame counts differ)")
     print_results(methods, "the same dataset")
+    write_comparison(methods, plot, markdown)
+
+
+def write_comparison(results: list[dict], plot: Path | None, markdown: Path | None) -> None:
+    """The PR/F figure and the Markdown table of several methods' results, where asked."""
     if plot:
-        plot_curves(methods, plot)
+        plot_curves(results, plot)
         console.print(f"wrote {plot}")
     if markdown:
-        atomic_write_text(markdown, markdown_table(methods))
+        atomic_write_text(markdown, markdown_table(results))
         console.print(f"wrote {markdown}")
 
 

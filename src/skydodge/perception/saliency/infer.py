@@ -160,11 +160,7 @@ class LearnedSaliency(SaliencyMethod):
         if len({image.shape for image in images}) > 1:
             return [self.predict(image) for image in images]
         height, width = images[0].shape[:2]
-        pad_y, pad_x = -height % STRIDE, -width % STRIDE
-        pixels = np.stack(images).astype(np.float32).transpose(0, 3, 1, 2)
-        if pad_y or pad_x:
-            pixels = np.pad(pixels, ((0, 0), (0, 0), (0, pad_y), (0, pad_x)), mode="reflect")
-        saliency = self._run(np.ascontiguousarray(pixels))[:, 0, :height, :width]
+        saliency = self._run(network_input(images))[:, 0, :height, :width]
         return list(saliency.astype(np.float32))
 
     def _run(self, pixels: np.ndarray) -> np.ndarray:
@@ -176,6 +172,15 @@ class LearnedSaliency(SaliencyMethod):
             return self._network(torch.from_numpy(pixels).to(self._device)).cpu().numpy()
 
 
+def network_input(images: Sequence[np.ndarray]) -> np.ndarray:
+    """RGB images of one size → (N, 3, H', W') float32 pixels, padded by reflection to
+    multiples of :data:`STRIDE` (the caller crops the maps back to H × W)."""
+    height, width = images[0].shape[:2]
+    pixels = np.stack(images).astype(np.float32).transpose(0, 3, 1, 2)
+    pad = ((0, 0), (0, 0), (0, -height % STRIDE), (0, -width % STRIDE))
+    return np.ascontiguousarray(np.pad(pixels, pad, mode="reflect"))
+
+
 def _cuda_available() -> bool:
     try:
         import torch
@@ -185,17 +190,14 @@ def _cuda_available() -> bool:
 
 
 def _onnx_session(weights: Path, threads: int):
-    """An ONNX Runtime session for ``weights`` (.onnx, or .pt exported in memory)."""
+    """An ONNX Runtime session for ``weights``: an ``.onnx``, or a ``.pt`` through its current
+    export beside it, else exported in memory."""
     import onnxruntime as ort
 
     if weights.suffix == ".onnx":
         model = _read_onnx(weights)
-    elif weights.with_suffix(".onnx").is_file() and _is_current(
-        weights.with_suffix(".onnx"), weights
-    ):
-        model = _read_onnx(weights.with_suffix(".onnx"))
     else:
-        model = _onnx_bytes(weights)
+        model = _current_export(weights.with_suffix(".onnx"), weights) or _onnx_bytes(weights)
     options = ort.SessionOptions()
     options.intra_op_num_threads = threads
     options.inter_op_num_threads = 1
@@ -205,17 +207,11 @@ def _onnx_session(weights: Path, threads: int):
 
 def _read_onnx(path: Path) -> bytes:
     """The bytes of an exported model, refused if the ``.pt`` beside it has changed since."""
-    import onnx
-
     if not path.is_file():
         raise PerceptionError(f"weights file not found: {path}")
     data = path.read_bytes()
-    try:
-        model = onnx.load_from_string(data)
-    except Exception as error:
-        raise PerceptionError(f"cannot read ONNX model {path} (corrupt?): {error}") from None
     source = path.with_suffix(".pt")
-    recorded = {p.key: p.value for p in model.metadata_props}.get("source_sha256")
+    recorded = _recorded_source(data, path)
     if source.is_file() and recorded is not None and recorded != sha256(source):
         raise PerceptionError(
             f"{path} was exported from another version of {source}; re-export it with "
@@ -224,12 +220,23 @@ def _read_onnx(path: Path) -> bytes:
     return data
 
 
-def _is_current(onnx_path: Path, source: Path) -> bool:
+def _current_export(path: Path, source: Path) -> bytes | None:
+    """The bytes of ``path`` if it is a readable export of ``source`` as it is now, else None."""
+    if not path.is_file():
+        return None
+    data = path.read_bytes()
+    try:
+        return data if _recorded_source(data, path) == sha256(source) else None
+    except PerceptionError:
+        return None
+
+
+def _recorded_source(data: bytes, path: Path) -> str | None:
+    """The SHA-256 of the ``.pt`` an exported model records (:func:`export_onnx`)."""
     import onnx
 
     try:
-        model = onnx.load(str(onnx_path), load_external_data=False)
-    except Exception:
-        return False
-    recorded = {p.key: p.value for p in model.metadata_props}.get("source_sha256")
-    return recorded == sha256(source)
+        model = onnx.load_from_string(data)
+    except Exception as error:
+        raise PerceptionError(f"cannot read ONNX model {path} (corrupt?): {error}") from None
+    return {p.key: p.value for p in model.metadata_props}.get("source_sha256")

@@ -254,7 +254,7 @@ def validate(network, frames: Frames, device) -> dict[str, float]:
     """Score whole frames with the evaluation's metrics (max-F, Pd, false alarms)."""
     import torch
 
-    from skydodge.perception.saliency.infer import STRIDE
+    from skydodge.perception.saliency.infer import network_input
     from skydodge.perception.saliency.metrics import SaliencyEvaluator
     from skydodge.perception.saliency.models import PixelsToSaliency
 
@@ -263,11 +263,8 @@ def validate(network, frames: Frames, device) -> dict[str, float]:
     with torch.inference_mode():
         for image, mask in zip(frames.images, frames.masks, strict=True):
             height, width = mask.shape
-            pixels = image.astype(np.float32).transpose(2, 0, 1)[None]
-            pixels = np.pad(
-                pixels, ((0, 0), (0, 0), (0, -height % STRIDE), (0, -width % STRIDE)), "reflect"
-            )
-            saliency = deployed(torch.from_numpy(pixels).to(device))[0, 0, :height, :width]
+            pixels = torch.from_numpy(network_input([image])).to(device)
+            saliency = deployed(pixels)[0, 0, :height, :width]
             evaluator.step(saliency.cpu().numpy(), mask)
     network.train()
     results = evaluator.results("validation")
