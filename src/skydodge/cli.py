@@ -87,6 +87,23 @@ def demo(
     console.print(f"wrote {out / 'demo.mp4'} and {out / 'summary.json'}")
 
 
+@app.command()
+def report(
+    results: Annotated[
+        Path, typer.Option(help="Results folder: detector/, tracking/, learning/, safety/, bench/.")
+    ],
+    out: Annotated[Path, typer.Option(help="Folder for report.md, report.html and the figures.")],
+) -> None:
+    """Gather the results the other commands wrote into one report (Markdown and HTML).
+
+    Nothing is re-run; a part missing from the results folder says which command produces it.
+    """
+    from skydodge.eval.report import write_report
+
+    written = write_report(results, out)
+    console.print(f"wrote {' and '.join(map(str, written))} (figures beside them)")
+
+
 @sim_app.command("suite")
 def sim_suite(
     out: Annotated[Path, typer.Option(help="Suite file to write (.json).")],

@@ -1,0 +1,490 @@
+"""``skydodge report``: one Markdown and HTML report from the results the other commands wrote.
+
+The experiments take hours and run on different machines; the report is cheap, so it runs
+nothing: it reads the JSON files under a results folder, rebuilds tables and figures from them
+(with the same helpers the commands use, so a number here is the number the command printed),
+and says from the numbers whether the method's two claims hold. The header lists the file
+behind every section, so each number can be traced back.
+
+Layout of the results folder (every part optional; a missing one is a "not measured yet"
+paragraph that gives the command producing it)::
+
+    detector/*.json        skydodge detector eval --json     (one method or a list of them)
+    tracking/*.json        skydodge track eval --json        (the stem names the configuration)
+    learning/summary.json  skydodge policy compare           (and its figures, learning/*.png)
+    safety/*.json          skydodge eval --json              (the records beside it, X.jsonl)
+    bench/*.json           skydodge bench detector|pipeline --json
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from io import BytesIO
+from pathlib import Path
+from typing import Any
+
+from skydodge.config import atomic_write_bytes, atomic_write_text
+from skydodge.eval import EvalError
+from skydodge.eval.metrics import EncounterResult, summarise
+
+NONE = "—"
+CSS = """
+body { font-family: system-ui, sans-serif; max-width: 75rem; margin: 2rem auto; padding: 0 1rem;
+       line-height: 1.5; color: #222; }
+table { border-collapse: collapse; margin: 1rem 0; display: block; overflow-x: auto; }
+th, td { border: 1px solid #ccc; padding: 0.2rem 0.5rem; text-align: right; white-space: nowrap; }
+th:first-child, td:first-child { text-align: left; }
+th { background: #f2f2f2; }
+code { background: #f2f2f2; padding: 0 0.2rem; }
+img { max-width: 100%; }
+"""
+
+
+@dataclass
+class Section:
+    """One part of the report: its Markdown body and the files it came from (for the header)."""
+
+    title: str
+    body: str
+    sources: list[Path] = field(default_factory=list)
+
+
+def write_report(results: Path, out: Path) -> list[Path]:
+    """Write ``OUT/report.md``, ``OUT/report.html`` and the figures; return the two reports."""
+    if not results.is_dir():
+        raise EvalError(f"results folder not found: {results}")
+    sections = [
+        detector_section(results, out),
+        tracking_section(results, out),
+        learning_section(results, out),
+        safety_section(results, out),
+        bench_section(results, out),
+    ]
+    text = render_markdown(sections, results)
+    atomic_write_text(out / "report.md", text)
+    atomic_write_text(out / "report.html", render_html(text))
+    return [out / "report.md", out / "report.html"]
+
+
+def render_markdown(sections: list[Section], results: Path) -> str:
+    def shown(path: Path) -> str:
+        return f"`{path.relative_to(results) if path.is_relative_to(results) else path}`"
+
+    header = [
+        "# skydodge report",
+        "",
+        f"Built by `skydodge report` from the results in `{results}`; nothing was re-run. "
+        "Where each section comes from:",
+        "",
+    ]
+    for section in sections:
+        sources = ", ".join(map(shown, section.sources)) or "not measured yet"
+        header.append(f"- **{section.title}**: {sources}")
+    parts = ["\n".join(header)] + [f"## {s.title}\n\n{s.body.strip()}" for s in sections]
+    return "\n\n".join(parts) + "\n"
+
+
+def render_html(text: str) -> str:
+    """The Markdown as a standalone page: inline CSS, the figures referenced relatively."""
+    import markdown
+
+    body = markdown.markdown(text, extensions=["tables"])
+    return (
+        '<!DOCTYPE html>\n<html lang="en">\n<head>\n<meta charset="utf-8">\n'
+        f"<title>skydodge report</title>\n<style>{CSS}</style>\n</head>\n"
+        f"<body>\n{body}\n</body>\n</html>\n"
+    )
+
+
+# ------------------------------------------------------------------------------------ reading
+def load_json(path: Path) -> Any:
+    """A results file, or an error naming it (the report must never stop on a bare traceback)."""
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as error:
+        raise EvalError(f"cannot read results file {path}: {error}") from None
+
+
+def require(payload: dict, *keys: str) -> None:
+    """Raise ``KeyError`` (for :func:`reading`) if ``payload`` lacks one of ``keys``."""
+    for key in keys:
+        if key not in payload:
+            raise KeyError(key)
+
+
+@contextmanager
+def reading(paths: list[Path], what: str) -> Iterator[None]:
+    """A key missing or of the wrong type in a results file: one error naming the file(s)."""
+    try:
+        yield
+    except (KeyError, TypeError, AttributeError, IndexError) as error:
+        names = ", ".join(map(str, paths))
+        raise EvalError(f"{names}: not {what} ({type(error).__name__}: {error})") from None
+
+
+def load_records(path: Path) -> list[EncounterResult]:
+    """The per-encounter records of ``skydodge eval``: its header line is skipped, each result
+    line unwrapped; a last line without its newline (a write cut off) is left out, as the runner
+    does."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as error:
+        raise EvalError(f"cannot read records file {path}: {error}") from None
+    records = []
+    for number, raw in enumerate(text[: text.rfind("\n") + 1].splitlines(), start=1):
+        if not raw.strip():
+            continue
+        try:
+            line = json.loads(raw)
+            if "skydodge_eval" not in line:  # not the header line
+                records.append(EncounterResult.model_validate(line.get("result", line)))
+        except (ValueError, TypeError, AttributeError) as error:
+            raise EvalError(f"{path}, line {number}: not an encounter record ({error})") from None
+    return records
+
+
+# ----------------------------------------------------------------------------------- sections
+def missing(title: str, *commands: str) -> Section:
+    code = "".join(f"    {command}\n" for command in commands)
+    return Section(title, f"Not measured yet. Produce it with:\n\n{code}")
+
+
+def detector_section(results: Path, out: Path) -> Section:
+    """Every method's table and PR/F curves, and claim 1: the CNN beats the other methods."""
+    files = sorted((results / "detector").glob("*.json"))
+    if not files:
+        return missing(
+            "Detector",
+            "skydodge data generate --out DATA",
+            "skydodge detector eval --data DATA "
+            "--method cnn --method u2netp --method tophat --method sr "
+            f"--json {results / 'detector' / 'all.json'}",
+        )
+    from skydodge.perception.saliency.cli import markdown_table, plot_curves
+
+    methods: list[dict] = []
+    for path in files:
+        payload = load_json(path)
+        entries = payload if isinstance(payload, list) else [payload]
+        with reading([path], "a `skydodge detector eval` result"):
+            for entry in entries:
+                require(entry, "method", "maxF", "by_size", "curves")
+        methods += entries
+    with reading(files, "`skydodge detector eval` results"):
+        table = markdown_table(methods)
+        plot_curves(methods, out / "detector_curves.png")
+        frames = {json.dumps({b: g["frames"] for b, g in m["by_size"].items()}) for m in methods}
+    note = (
+        "\n\n*These methods were not scored on the same frames (the frame counts per size band "
+        "differ), so the comparison is not like for like.*"
+        if len(frames) > 1
+        else ""
+    )
+    figure = "![precision–recall and F-measure curves](detector_curves.png)"
+    return Section("Detector", f"{detector_claim(methods)}{note}\n\n{table}\n{figure}\n", files)
+
+
+def detector_claim(methods: list[dict]) -> str:
+    """Claim 1, "the detector beats the baselines": the CNN's max-F above every other method's
+    (the lowest CNN result if there are several, so that a yes does not depend on the pick)."""
+    claim = "**Claim 1 — the detector beats the baselines:"
+    cnn = [m["maxF"] for m in methods if m["method"] == "cnn" and m["maxF"] is not None]
+    others = [m for m in methods if m["method"] != "cnn" and m["maxF"] is not None]
+    if not cnn or not others:
+        return f"{claim} cannot be checked.** It needs the max-F of `cnn` and of another method."
+    rivals = ", ".join(f"{m['method']} {m['maxF']:.3f}" for m in others)
+    if min(cnn) > max(m["maxF"] for m in others):
+        return (
+            f"{claim} yes.** The CNN's max-F, {min(cnn):.3f}, is higher than every other "
+            f"method's ({rivals})."
+        )
+    beaten = ", ".join(f"{m['method']} {m['maxF']:.3f}" for m in others if m["maxF"] >= min(cnn))
+    return (
+        f"{claim} no.** The CNN's max-F, {min(cnn):.3f}, is not higher than {beaten} "
+        f"(every other method: {rivals})."
+    )
+
+
+TRACKING_COLUMNS = {  # key: (heading, format)
+    "track_held": ("track held", "pct"),
+    "pred_rmse_px": ("prediction RMSE (px)", "num"),
+    "pred_rmse_hold_px": ("hold-last RMSE (px)", "num"),
+    "pred_rmse_drop30_px": ("RMSE with drops (px)", "num"),
+    "ttc_rel_err_median": ("TTC median rel. error", "pct"),
+    "false_tracks_per_min": ("false tracks / min", "num"),
+}
+
+
+def tracking_section(results: Path, out: Path) -> Section:
+    """One row per tracking configuration (the file stem)."""
+    files = sorted((results / "tracking").glob("*.json"))
+    if not files:
+        command = f"skydodge track eval --method cnn --json {results / 'tracking' / 'cnn.json'}"
+        return missing("Tracking", command)
+    rows = []
+    for path in files:
+        payload = load_json(path)
+        with reading([path], "a `skydodge track eval` result"):
+            cells = [fmt(payload.get(key), kind) for key, (_, kind) in TRACKING_COLUMNS.items()]
+            rows.append([path.stem, str(payload.get("suite", NONE)), *cells])
+    header = ["configuration", "suite", *(heading for heading, _ in TRACKING_COLUMNS.values())]
+    return Section("Tracking", markdown_rows(header, rows), files)
+
+
+def learning_section(results: Path, out: Path) -> Section:
+    """The comparison table, the learning curves, and claim 2: the demonstrations speed learning."""
+    path = results / "learning" / "summary.json"
+    if not path.is_file():
+        return missing(
+            "Learning",
+            f"skydodge policy compare --out {results / 'learning'} --demos DEMOS "
+            f"--figure {results / 'learning' / 'learning_curves.png'}",
+        )
+    from skydodge.control.compare import markdown
+
+    summary = load_json(path)
+    with reading([path], "a `skydodge policy compare` summary"):
+        parts = [learning_claim(summary), markdown(summary)]
+        references = summary.get("references") or {}
+        if references:
+            shown = ", ".join(f"{name} {fmt(value, 'pct')}" for name, value in references.items())
+            parts.append(f"Non-learning references on the evaluation suite: {shown}.")
+    figures = sorted((results / "learning").glob("*.png"))
+    for figure in figures:
+        out.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(figure, out / figure.name)
+        parts.append(f"![{figure.stem}]({figure.name})")
+    return Section("Learning", "\n\n".join(parts) + "\n", [path, *figures])
+
+
+def learning_claim(summary: dict) -> str:
+    """Claim 2, "the learner learns avoidance from manual experiences": ``rbf-ac+demos`` reaches
+    the target in fewer steps (median over seeds) than every other run, read off the ratio
+    column (another run's median over ``rbf-ac+demos``'s; none when it never got there)."""
+    claim = "**Claim 2 — the learner learns avoidance from manual experiences:"
+    runs, target = summary["runs"], f"{summary['target']:.0%}"
+    demos = runs.get("rbf-ac+demos", {}).get("median_steps_to_90")
+    rivals = [label for label in runs if label != "rbf-ac+demos"]
+    if "rbf-ac+demos" not in runs or not rivals:
+        return f"{claim} cannot be checked.** It needs `rbf-ac+demos` and another run."
+    if demos is None:
+        return f"{claim} no.** `rbf-ac+demos` did not reach {target} success (median over seeds)."
+
+    def described(label: str) -> str:
+        row = runs[label]
+        if row["median_steps_to_90"] is None:
+            return f"{label} (not reached)"
+        return f"{label} ({row['median_steps_to_90']:,.0f}, ratio {row['ratio']:.2f})"
+
+    faster = [label for label in rivals if runs[label]["ratio"] is None or runs[label]["ratio"] > 1]
+    slower = [label for label in rivals if label not in faster]
+    lead = (
+        f"With the demonstrations the RBF actor–critic reaches {target} success in a median "
+        f"{demos:,.0f} steps (demonstrated steps included)"
+    )
+    if not slower:
+        return f"{claim} yes.** {lead}, fewer than {', '.join(map(described, faster))}."
+    also = f"; fewer than {', '.join(map(described, faster))}" if faster else ""
+    return f"{claim} no.** {lead}, not fewer than {', '.join(map(described, slower))}{also}."
+
+
+SAFETY_HEADER = [
+    "agent",
+    "encounters (colliding)",
+    "NMAC rate",
+    "risk ratio",
+    "induced NMAC rate",
+    "success",
+    "miss p05 (m)",
+    "miss median (m)",
+    "deviation (m)",
+    "from",
+]
+
+
+def safety_section(results: Path, out: Path) -> Section:
+    """One table per suite (a row per agent), and per suite the miss-distance histogram and the
+    NMAC rate by intruder type and geometry, from the records beside each summary."""
+    files = sorted((results / "safety").glob("*.json"))
+    if not files:
+        command = (
+            f"skydodge eval --suite mc:1000 --agent vision --json "
+            f"{results / 'safety' / 'mc1000_vision.json'}"
+        )
+        return missing("Safety", command)
+    suites: dict[str, list[tuple[Path, dict]]] = {}
+    for path in files:
+        summary = load_json(path)
+        with reading([path], "a `skydodge eval` summary"):
+            require(summary, "suite", "agent")
+        suites.setdefault(str(summary["suite"]), []).append((path, summary))
+    parts, sources = [], list(files)
+    for suite, runs in suites.items():
+        rows = [safety_row(path, summary) for path, summary in runs]
+        parts.append(f"### Suite `{suite}`\n\n{markdown_rows(SAFETY_HEADER, rows)}")
+        records: dict[str, list[EncounterResult]] = {}
+        agents = [summary["agent"] for _, summary in runs]
+        for path, summary in runs:
+            found = records_path(path, summary)
+            if found is not None:
+                label = summary["agent"] if agents.count(summary["agent"]) == 1 else path.stem
+                records[label] = load_records(found)
+                sources.append(found)
+                if len(records[label]) != summary.get("encounters"):
+                    parts.append(
+                        f"*{found.name} holds {len(records[label])} records for "
+                        f"{summary.get('encounters')} encounters: its figures are partial.*"
+                    )
+        if records:
+            slug = re.sub(r"[^A-Za-z0-9]+", "_", suite).strip("_") or "suite"
+            plot_miss_histogram(records, out / f"safety_{slug}_miss.png", suite)
+            plot_nmac_by_type(records, out / f"safety_{slug}_nmac_by_type.png", suite)
+            parts.append(f"![miss distance, {suite}](safety_{slug}_miss.png)")
+            parts.append(f"![NMAC rate by type, {suite}](safety_{slug}_nmac_by_type.png)")
+    return Section("Safety", "\n\n".join(parts) + "\n", sources)
+
+
+def safety_row(path: Path, summary: dict) -> list[str]:
+    with reading([path], "a `skydodge eval` summary"):
+        return [
+            str(summary["agent"]),
+            f"{summary.get('encounters', NONE)} ({summary.get('colliding', NONE)})",
+            fmt(summary.get("nmac_rate"), "pct"),
+            fmt(summary.get("risk_ratio"), "ratio"),
+            fmt(summary.get("induced_nmac_rate"), "pct"),
+            fmt(summary.get("success_rate"), "pct"),
+            fmt(summary.get("miss_p05_m"), "m"),
+            fmt(summary.get("miss_median_m"), "m"),
+            fmt(summary.get("deviation_mean_m"), "m"),
+            f"`{path.name}`",
+        ]
+
+
+def records_path(path: Path, summary: dict) -> Path | None:
+    """The records beside the summary (``X.jsonl`` next to ``X.json``), else the path the
+    summary names; none when neither exists (the results folder was copied without them)."""
+    for candidate in (path.with_suffix(".jsonl"), summary.get("results")):
+        if candidate and Path(candidate).is_file():
+            return Path(candidate)
+    return None
+
+
+def bench_section(results: Path, out: Path) -> Section:
+    """A key/value table per benchmark file (nested figures flattened as ``key.sub``)."""
+    files = sorted((results / "bench").glob("*.json"))
+    if not files:
+        bench = results / "bench"
+        return missing(
+            "Benchmarks",
+            f"skydodge bench detector --json {bench / 'detector.json'}",
+            f"skydodge bench pipeline --json {bench / 'pipeline.json'}",
+        )
+    parts = []
+    for path in files:
+        payload = load_json(path)
+        rows = []
+        with reading([path], "a `skydodge bench` result"):
+            for key, value in payload.items():
+                if isinstance(value, dict):
+                    rows += [[f"{key}.{sub}", fmt(inner)] for sub, inner in value.items()]
+                else:
+                    rows.append([key, fmt(value)])
+        parts.append(f"### `{path.name}`\n\n{markdown_rows(['figure', 'value'], rows)}")
+    return Section("Benchmarks", "\n\n".join(parts) + "\n", files)
+
+
+# --------------------------------------------------------------------------------- formatting
+def fmt(value: Any, kind: str = "auto") -> str:
+    """Rates as %, metres as integers, ratios and pixels with 2–3 decimals, None as a dash."""
+    if value is None:
+        return NONE
+    if not isinstance(value, int | float) or isinstance(value, bool):
+        return str(value)
+    return {
+        "pct": f"{value:.1%}",
+        "m": f"{value:.0f}",
+        "ratio": f"{value:.3f}",
+        "num": f"{value:.2f}",
+        "auto": f"{value:.4g}" if isinstance(value, float) else str(value),
+    }[kind]
+
+
+def markdown_rows(header: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    return "\n".join(lines + ["| " + " | ".join(row) + " |" for row in rows]) + "\n"
+
+
+# ------------------------------------------------------------------------------------ figures
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def save_figure(figure, path: Path) -> None:
+    buffer = BytesIO()
+    figure.tight_layout()
+    figure.savefig(buffer, format="png", dpi=120)
+    _pyplot().close(figure)
+    atomic_write_bytes(path, buffer.getvalue())
+
+
+def plot_miss_histogram(records: dict[str, list[EncounterResult]], path: Path, suite: str) -> None:
+    """Each agent's smallest separation over the colliding encounters (the NMAC unequipped),
+    the figure behind ``miss_p05_m`` and ``miss_median_m``, with the NMAC's 500 ft marked (its
+    100 ft is a vertical distance, not a cut on this axis)."""
+    import numpy as np
+
+    from skydodge.sim.encounters import NMAC_HORIZONTAL_M
+
+    plt = _pyplot()
+    misses = {
+        agent: [r.min_separation_m for r in rows if r.nmac_unequipped]
+        for agent, rows in records.items()
+    }
+    every = [miss for values in misses.values() for miss in values]
+    bins = np.histogram_bin_edges([*every, 0.0, NMAC_HORIZONTAL_M], bins=30)
+    figure, axes = plt.subplots(figsize=(8, 4))
+    for agent, values in misses.items():
+        axes.hist(values, bins=bins, histtype="step", lw=1.5, label=f"{agent} ({len(values)})")
+    axes.axvline(NMAC_HORIZONTAL_M, color="red", ls="--", lw=1, label="500 ft (NMAC horizontal)")
+    axes.set(
+        xlabel="smallest 3-D separation (m)",
+        ylabel="colliding encounters",
+        title=f"miss distance over the colliding encounters — {suite}",
+    )
+    axes.grid(alpha=0.3)
+    axes.legend(fontsize=8)
+    save_figure(figure, path)
+
+
+def plot_nmac_by_type(records: dict[str, list[EncounterResult]], path: Path, suite: str) -> None:
+    """NMAC rate over the colliding encounters by intruder type and by geometry, a bar per
+    agent; each rate is ``summarise``'s ``nmac_rate`` on that group of encounters."""
+    import numpy as np
+
+    plt = _pyplot()
+    figure, panels = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
+    width = 0.8 / max(len(records), 1)
+    for axes, key in zip(panels, ("intruder", "geometry"), strict=True):
+        groups = sorted({getattr(r, key) for rows in records.values() for r in rows})
+        for offset, (agent, rows) in enumerate(records.items()):
+            rates = [
+                summarise([r for r in rows if getattr(r, key) == g])["nmac_rate"] for g in groups
+            ]
+            heights = [np.nan if rate is None else 100 * rate for rate in rates]
+            axes.bar(np.arange(len(groups)) + offset * width, heights, width, label=agent)
+        axes.set_xticks(np.arange(len(groups)) + 0.4 - width / 2, groups, rotation=20)
+        axes.set(xlabel=key, title=f"NMAC rate by {key} — {suite}")
+        axes.grid(alpha=0.3, axis="y")
+    panels[0].set_ylabel("NMAC rate over colliding encounters (%)")
+    panels[1].legend(fontsize=8)
+    save_figure(figure, path)
