@@ -95,3 +95,5 @@ def test_the_demo_flies_the_vision_agent_and_the_unequipped_aircraft(tmp_path, m
     assert unequipped["outcome"] in ("NMAC", "collision") and unequipped["min_separation_m"] < 30
     frames = imageio.mimread(tmp_path / "demo.mp4", memtest=False)
     assert frames[0].shape == (480, 640 + 480, 3) and len(frames) >= 20
+    still = imageio.imread(tmp_path / "frame.png")
+    assert still.shape == frames[0].shape

@@ -65,7 +65,7 @@ def demo(
     seed: Annotated[int, typer.Option(help="Seed of the encounter and the renderer.")] = 0,
     config: ConfigOption = None,
 ) -> None:
-    """Fly one colliding encounter with the vision agent and unequipped: video and summary.
+    """Fly one colliding encounter with the vision agent and unequipped: video, still, summary.
 
     The vision agent sees only the camera (shipped CNN detector → Kalman tracker → shipped
     RBF actor–critic); the same encounter flown straight on is the reference.
@@ -84,7 +84,7 @@ def demo(
             flight["agent"], flight["outcome"], f"{flight['min_separation_m']:.0f} m", track
         )
     console.print(table)
-    console.print(f"wrote {out / 'demo.mp4'} and {out / 'summary.json'}")
+    console.print(f"wrote {out / 'demo.mp4'}, {out / 'frame.png'} and {out / 'summary.json'}")
 
 
 @app.command()

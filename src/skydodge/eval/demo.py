@@ -6,7 +6,9 @@ turns the tracked state into ``(ψ_ref, φ_ref)``. The same encounter is flown a
 (straight on), which is what makes the outcome meaningful: the encounter is an NMAC without
 avoidance. The video shows, side by side, the camera view (saliency overlay, candidate blobs,
 the track with its 2-σ ellipse, predicted path and τ, the commanded angles) and a top-down map
-of both flights; ``summary.json`` holds the outcome of each flight.
+of both flights; ``frame.png`` is one still of it (the camera when the track was confirmed,
+beside the map of both whole flights: the picture for a README); ``summary.json`` holds the
+outcome of each flight.
 """
 
 from __future__ import annotations
@@ -69,8 +71,9 @@ def run_demo(
     spec: EncounterSpec | None = None,
 ) -> dict[str, Any]:
     """Fly the demo (module docstring) on ``spec`` (default: :func:`demo_encounter` of
-    ``seed``); write ``out/demo.mp4`` and return the summary."""
+    ``seed``); write ``out/demo.mp4`` and ``out/frame.png``, and return the summary."""
     from skydodge.eval.video import write_video
+    from skydodge.perception.saliency.data import write_png
 
     config = (config or EnvConfig()).model_copy(update={"terminate_on_nmac": False})
     spec = spec or demo_encounter(seed)
@@ -81,18 +84,23 @@ def run_demo(
         unequipped.positions.append(frame.positions)
 
     pilot = VisionPilot(config)
-    vision, views = DemoFlight("vision"), []
+    vision, views, still = DemoFlight("vision"), [], None
     for frame in fly_rendered(spec, config, seed, pilot.decide):
         vision.infos.append(frame.info)
         vision.positions.append(frame.positions)
+        camera = draw_tracking(frame, pilot.saliency, pilot.observer, vision.positions)
+        draw_command(camera, pilot.action, config)
         if vision.first_track_s is None and pilot.observer.tracker.confirmed[0]:
             vision.first_track_s = frame.info["time_s"]
             vision.first_track_range_m = frame.info["range_m"]
-        camera = draw_tracking(frame, pilot.saliency, pilot.observer, vision.positions)
-        draw_command(camera, pilot.action, config)
+            still = camera
         map_view = draw_flights(vision.positions, unequipped.positions[: len(vision.positions)])
         views.append(np.hstack([camera, map_view]))
     write_video(out / "demo.mp4", views, fps=config.frame_rate_hz)
+    if still is None:  # never tracked: the middle of the flight
+        still = views[len(views) // 2][:, : views[0].shape[1] - MAP_SIZE]
+    whole = draw_flights(vision.positions, unequipped.positions)
+    write_png(out / "frame.png", np.hstack([still, whole]))
     return {
         "encounter": spec.name,
         "intruder": spec.intruder.kind.value,
