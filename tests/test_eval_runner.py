@@ -176,3 +176,17 @@ def test_eval_command_writes_the_figures_and_resumes(tmp_path):
     assert again.exit_code == 0 and json.loads(out.read_text())["encounters_flown"] == 0
     missing = CliRunner().invoke(app, [*args[:4], "--agent", "sb3", "--json", str(out)])
     assert missing.exit_code != 0
+
+
+def test_the_first_n_encounters_fly_exactly_as_in_the_whole_suite(tmp_path):
+    def records(name: str, *extra: str) -> list[dict]:
+        out = tmp_path / f"{name}.json"
+        args = ["eval", "--suite", "mc:6:2", "--agent", "geometric", "--workers", "1", *extra]
+        result = CliRunner().invoke(app, [*args, "--json", str(out)])
+        assert result.exit_code == 0, result.output
+        lines = out.with_suffix(".jsonl").read_text().splitlines()
+        return [json.loads(line)["result"] for line in lines if '"result"' in line]
+
+    whole, first = records("whole"), records("first", "--count", "2")
+    assert first == whole[:2] and len(whole) == 6
+    assert json.loads((tmp_path / "first.json").read_text())["suite"] == "mc:6:2 (first 2)"

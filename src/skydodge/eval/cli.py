@@ -65,6 +65,13 @@ def eval_command(
         int | None, typer.Option(min=1, help="Processes (local) or CPUs (Ray); default: all.")
     ] = None,
     chunk: Annotated[int, typer.Option(min=1, help="Encounters flown together in a batch.")] = 100,
+    count: Annotated[
+        int | None,
+        typer.Option(
+            min=1,
+            help="The suite's first N encounters only (each flies exactly as in the whole suite).",
+        ),
+    ] = None,
     config: Annotated[
         Path | None, typer.Option(help="TOML file with an [EnvConfig] (camera, airframe …).")
     ] = None,
@@ -93,6 +100,9 @@ def eval_command(
         "command-line options",
     )
     encounters = resolve_eval_suite(suite)
+    if count is not None and count < len(encounters):
+        encounters = encounters.model_copy(update={"encounters": encounters.encounters[:count]})
+        suite = f"{suite} (first {count})"
     records = json_out.with_suffix(".jsonl")
     done = run_suite(
         encounters,
