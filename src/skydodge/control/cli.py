@@ -126,7 +126,7 @@ def compare_command(
         list[str] | None, typer.Option(help="Runs (repeat): rbf-ac+demos, rbf-ac, sac, ppo.")
     ] = None,
     figure: Annotated[Path, typer.Option(help="Learning-curve figure.")] = Path(
-        "docs/learning_curves.png"
+        "docs/results/learning/learning_curves.png"
     ),
     jobs: Annotated[int, typer.Option(min=1, help="Runs in parallel (processes).")] = 2,
 ) -> None:
