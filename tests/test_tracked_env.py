@@ -121,3 +121,38 @@ def test_track_cli_writes_the_figures_and_a_video(tmp_path):
     video = tmp_path / "track.mp4"
     args = ["track", "run", "--suite", str(suite), "--method", "truth-noise", "--out", str(video)]
     assert runner.invoke(app, args).exit_code == 0 and video.stat().st_size > 0
+
+
+def test_a_looming_target_takes_the_track_from_a_clutter_blob_that_held_it():
+    """A fixed 4×4 clutter blob, brighter, holds the track from the first frame; a target on a
+    collision course (τ = 3 s at its first frame, its side growing as 1/τ) appears elsewhere:
+    the challenger tracks it, and takes over the obstacle's track, identity and all."""
+    observer = TrackedObserver((WIDTH, HEIGHT), MAX_BANK, 0.1)
+
+    def frame(t: float) -> np.ndarray:
+        saliency = square(10, 40)
+        if t >= 0.5:
+            side = 2 * 3.0 / (3.5 - t)  # 2 px at τ = 3 s, 4 px at 1.5 s
+            top, left = int(20 - side / 2), int(55 - side / 2)
+            saliency[top : top + round(side), left : left + round(side)] = 0.8
+        return saliency
+
+    owners = []
+    for step in range(30):
+        observer.observe_maps([frame(0.1 * step)], [0.0], [0.0])
+        owners.append((observer.tracker.track_id[0], observer.tracker.image_state()[0][0, 0]))
+    clutter_id, clutter_u = owners[4]
+    assert clutter_u == pytest.approx(12 - WIDTH / 2, abs=0.5)  # the clutter's, at first
+    target_id, target_u = owners[-1]
+    assert target_id != clutter_id and target_u == pytest.approx(55 - WIDTH / 2, abs=1.5)
+    assert observer.challenger.track_id[0] == clutter_id  # swapped, not restarted
+
+
+def test_without_a_faster_looming_rival_the_track_stays():
+    observer = TrackedObserver((WIDTH, HEIGHT), MAX_BANK, 0.1)
+    for _ in range(30):  # two fixed blobs: neither closes, the first track keeps the obstacle
+        saliency = square(10, 40)
+        saliency[20:24, 55:59] = 0.8
+        observer.observe_maps([saliency], [0.0], [0.0])
+    assert observer.tracker.image_state()[0][0, 0] == pytest.approx(12 - WIDTH / 2, abs=0.5)
+    assert observer.challenger.confirmed[0]

@@ -16,12 +16,24 @@ heading come from the ownship's own attitude, which a real UAV knows from its IN
 camera's rotation between frames (from roll, pitch and heading, the camera looking along body
 x), which the tracker takes out of the image motion.
 
+*Which blob is the obstacle.* The tracker follows one obstacle per encounter, and the first
+strong blob it confirms may be a patch of ground: a clutter track, held by its gate, would then
+keep the real intruder, small and faint at first, from ever being tracked. So a second tracker,
+the *challenger*, follows the strongest of the other blobs, and takes over the obstacle's track
+when it is confirmed and closing while the obstacle's track is not confirmed, or is closing at
+less than ``1/switch_ratio`` its rate (``TrackerConfig.switch_ratio``: τ below that share of the
+track's τ; a track that is not closing has τ = ∞). Looming is the cue: an intruder on a
+collision course grows in the image as ``1/τ`` (τ of a few to a few tens of seconds), a patch of
+ground ahead grows as the ownship's ground speed over its range (τ of a minute and more). The
+two swap whole tracks, identity included.
+
 :class:`TrackedObservationEnv` wraps ``AvoidVision-v0`` with it: same reward, termination and
 info (plus the track's τ), the ``Avoid-v0`` observation space.
 """
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -31,7 +43,7 @@ import numpy as np
 
 from skydodge.envs.avoid import RATE_LIMIT, STATE_FEATURES, AvoidVisionEnv, EnvConfig
 from skydodge.geometry import body_to_world, focal_length_px, wrap_angle
-from skydodge.perception.obstacle import Extraction, extract
+from skydodge.perception.obstacle import Extraction, extract, select
 from skydodge.perception.saliency import SaliencyMethod, make_method
 from skydodge.perception.tracker import Tracker, TrackerConfig, camera_rotation, measurement
 from skydodge.sim.camera import CameraConfig
@@ -43,7 +55,8 @@ class TrackedObserver:
     ``camera_size`` is ``(width, height)`` and ``hfov`` (rad) its horizontal field of view
     (default: ``CameraConfig``'s); ``max_bank`` (rad) normalises the bank feature.
     After each call, :attr:`extractions` holds every encounter's candidates and chosen blob,
-    and :attr:`tracker` the tracks (their state, covariance, predictions and τ).
+    and :attr:`tracker` the obstacle's tracks (their state, covariance, predictions and τ);
+    :attr:`challenger` the tracks of the strongest other blobs (module docstring).
     """
 
     def __init__(
@@ -60,7 +73,9 @@ class TrackedObserver:
         self.max_bank = max_bank
         self.detector = detector
         focal_px = focal_length_px(self.width, CameraConfig().hfov if hfov is None else hfov)
-        self.tracker = Tracker(config or TrackerConfig(), dt, num, focal_px)
+        ids = itertools.count()
+        self.tracker = Tracker(config or TrackerConfig(), dt, num, focal_px, ids)
+        self.challenger = Tracker(self.tracker.config, dt, num, focal_px, ids)
         self.num = num
         self._half = np.array([self.width / 2, self.height / 2])
         self._log_image_size = np.log1p(self.width * self.height)
@@ -70,6 +85,7 @@ class TrackedObserver:
     def reset(self, rows: np.ndarray | slice = slice(None)) -> None:
         """New encounters at ``rows``: no track, nothing seen yet (the obstacle at the centre)."""
         self.tracker.reset(rows)
+        self.challenger.reset(rows)
         if isinstance(rows, slice):
             self._exit_uv = np.zeros((self.num, 2))
             self._camera = np.full((self.num, 3, 3), np.nan)  # camera→world at the last frame
@@ -110,6 +126,7 @@ class TrackedObserver:
         rotation = camera_rotation(np.where(known, self._camera, camera), camera)
         self._camera = camera.copy()
         self.tracker.predict(rotation)
+        self.challenger.predict(rotation)
         shape = (self.height, self.width)
         self.extractions = [
             Extraction([], None, "frame lost")
@@ -117,14 +134,22 @@ class TrackedObserver:
             else extract(saliency, shape, self.tracker.gate(row))
             for row, saliency in enumerate(maps)
         ]
-        self.tracker.update(
-            np.array([measurement(e.chosen) for e in self.extractions]),
-            np.array([e.reacquired for e in self.extractions]),
-            np.array(
-                [(e.chosen.cut_u, e.chosen.cut_v) if e.chosen else (0, 0) for e in self.extractions]
-            ),
-        )
+        rivals = [
+            select([c for c in e.candidates if c is not e.chosen], self.challenger.gate(row))
+            for row, e in enumerate(self.extractions)
+        ]
+        _update(self.tracker, self.extractions)
+        _update(self.challenger, rivals)
+        self._promote()
         return self._observation(roll, heading_offset)
+
+    def _promote(self) -> None:
+        """Hand the obstacle's track to the challenger where it looms faster (module doc)."""
+        track, rival = self.tracker.time_to_collision(), self.challenger.time_to_collision()
+        faster = rival.tau < self.tracker.config.switch_ratio * track.tau
+        wins = self.challenger.confirmed & rival.closing & (~self.tracker.confirmed | faster)
+        if wins.any():
+            self.tracker.exchange(self.challenger, wins)
 
     def trajectory(self, horizon_s: float) -> np.ndarray:
         """Where the camera will see each track's target at each of the next frames (N, K, 2):
@@ -164,6 +189,15 @@ class TrackedObserver:
         observation[:, 7] = np.clip(roll / self.max_bank, -1.0, 1.0)
         observation[:, 8] = wrap_angle(heading_offset) / np.pi
         return observation
+
+
+def _update(tracker: Tracker, extractions: list[Extraction]) -> None:
+    """One frame's chosen blobs into ``tracker``."""
+    tracker.update(
+        np.array([measurement(e.chosen) for e in extractions]),
+        np.array([e.reacquired for e in extractions]),
+        np.array([(e.chosen.cut_u, e.chosen.cut_v) if e.chosen else (0, 0) for e in extractions]),
+    )
 
 
 class TrackedObservationEnv(gym.Wrapper):

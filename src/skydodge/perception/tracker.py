@@ -85,6 +85,8 @@ Time to collision
 
 from __future__ import annotations
 
+import itertools
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -123,6 +125,13 @@ class TrackerConfig(StrictModel):
     )
     cut_noise_sizes: float = Field(
         0.5, ge=0, description="k_cut: σ added across the margin to a cut blob's centre, in √O"
+    )
+    switch_ratio: float = Field(
+        0.5,
+        ge=0,
+        le=1,
+        description="a closing challenger takes over the obstacle's track when its τ is below "
+        "this share of the track's (tracked.py); 0: never",
     )
 
     @model_validator(mode="after")
@@ -232,9 +241,18 @@ class Tracker:
     size units (module docstring); :meth:`image_state` gives them in image terms.
     """
 
+    ROW_STATE = ("x", "P", "active", "confirmed", "hits", "age", "misses", "track_id")
+
     def __init__(
-        self, config: TrackerConfig, dt: float, num: int = 1, focal_px: float = DEFAULT_FOCAL_PX
+        self,
+        config: TrackerConfig,
+        dt: float,
+        num: int = 1,
+        focal_px: float = DEFAULT_FOCAL_PX,
+        ids: Iterator[int] | None = None,
     ) -> None:
+        """``ids`` numbers new tracks; trackers that :meth:`exchange` tracks share one, so that
+        a track keeps an identity no other track has."""
         self.config = config
         self.dt = dt
         self.num = num
@@ -247,8 +265,8 @@ class Tracker:
         self.hits = np.zeros(num, int)  # detections since the track started
         self.age = np.zeros(num, int)  # frames since the track started, that one included
         self.misses = np.zeros(num, int)  # missed frames in a row
-        self.track_id = np.full(num, -1)  # -1: no track; else unique within this tracker
-        self._next_id = 0
+        self.track_id = np.full(num, -1)  # -1: no track; else unique among those of `ids`
+        self._ids = itertools.count() if ids is None else ids
 
     def reset(self, rows: np.ndarray | slice = slice(None)) -> None:
         """Forget the tracks at ``rows`` (new encounters there)."""
@@ -373,8 +391,13 @@ class Tracker:
         self.P[rows] = J @ P_image @ J.transpose(0, 2, 1)
         self.active[rows] = True
         self.hits[rows], self.age[rows], self.misses[rows] = 1, 1, 0
-        self.track_id[rows] = np.arange(self._next_id, self._next_id + count)
-        self._next_id += count
+        self.track_id[rows] = [next(self._ids) for _ in range(count)]
+
+    def exchange(self, other: Tracker, rows: np.ndarray) -> None:
+        """Swap the tracks at ``rows`` (N,) bool with ``other``'s (same size and model)."""
+        for name in self.ROW_STATE:
+            mine, theirs = getattr(self, name), getattr(other, name)
+            mine[rows], theirs[rows] = theirs[rows].copy(), mine[rows].copy()
 
     # ------------------------------------------------------------ outputs
     def image_state(self) -> tuple[np.ndarray, np.ndarray]:
