@@ -125,9 +125,9 @@ class FrameRecorder:
     def reset(self, seeds):
         self.frames = []
 
-    def observe(self, frames, attitude):
+    def observe(self, frames, attitude, active):
         assert frames.dtype == np.uint8 and frames.shape[1:] == (240, 320, 3)
-        assert attitude.shape == (len(frames), 3)
+        assert attitude.shape == (len(frames), 3) and active.shape == (len(frames),)
         self.frames.append(frames.copy())
         observation = np.zeros((len(frames), 9), np.float32)
         observation[:, 7] = attitude[:, 0]
@@ -160,6 +160,33 @@ def test_vision_agents_get_frames_with_each_encounters_own_noise():
     assert len(alone) == 30  # 3 s at 10 frames/s: a decision at every frame before the end
     assert np.array_equal(together[:, 0], alone[:, 0])  # the noise is the encounter's own
     assert not np.array_equal(together[:, 0], together[:, 1])
+
+
+class FixedTrack(FrameRecorder):
+    """A track that never moves from ``uv`` (normalised image coordinates)."""
+
+    def __init__(self, uv):
+        self.uv = uv
+
+    def observe(self, frames, attitude, active):
+        observation = np.zeros((len(frames), 9), np.float32)
+        observation[:, :2], observation[:, 6] = self.uv, 1.0
+        return observation
+
+
+def test_first_detection_is_a_track_on_the_obstacle_not_on_clutter():
+    # Head-on: the obstacle sits at the image centre from the first frame.
+    cpa = CPA(time_s=2.0, horizontal_miss_m=0.0, vertical_miss_m=0.0, relative_heading_deg=180)
+    spec = spec_from_cpa("head-on", OwnshipInit(), IntruderKind.FIXED_WING, 30.0, cpa, 1.0)
+    config = EnvConfig()
+    renderer = Renderer(PinholeCamera(config.camera), config.render, config.scenery_seed)
+
+    def first_detection(uv):
+        agent = VisionAgent(FixedTrack(uv), Unequipped())
+        return fly(agent, [spec], [encounter_seeds(0, 0)], config, renderer).first_detection[0]
+
+    assert first_detection((0.0, 0.0)) == 0.0  # on the obstacle at once
+    assert np.isnan(first_detection((0.8, 0.8)))  # a track in the corner is never the obstacle
 
 
 def test_eval_command_writes_the_figures_and_resumes(tmp_path):

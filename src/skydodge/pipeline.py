@@ -8,8 +8,9 @@ given each frame is a :class:`Sensed`, and what it is given depends on what it i
   ownship's attitude — what the UAV's camera and its IMU tell it — and never the truth;
 * every other agent gets the true ``Avoid-v0`` observation (9 features) of each encounter.
 
-It answers with a :class:`Decision`: the actions, and whether it sees the obstacle in this frame
-(the runner's *first detection*). The agents:
+It answers with a :class:`Decision`: the actions, whether it sees an obstacle in this frame and,
+for an agent that sees through the camera, where (the runner checks that against the truth:
+a track on a patch of ground is not a detection of the obstacle). The agents:
 
 =============  ===============================================================================
 ``vision``     camera frame → CNN detector → obstacle state → Kalman tracker → shipped policy
@@ -64,6 +65,8 @@ class Sensed:
     attitude: np.ndarray  # (N, 3) ownship roll, pitch, heading − mission heading (rad): the IMU
     state: np.ndarray | None = None  # (N, 9) true Avoid-v0 observation; None for vision agents
     frames: np.ndarray | None = None  # (N, H, W, 3) uint8 camera frames; only for vision agents
+    active: np.ndarray | None = None  # (N,) bool: encounters still flying (None: all); the
+    # others' frames are stale and their actions unused, so a vision agent skips their detector
 
 
 @dataclass(frozen=True)
@@ -71,7 +74,8 @@ class Decision:
     """What the agents of N encounters do at one frame."""
 
     action: np.ndarray  # (N, 2) in [−1, 1]²
-    detected: np.ndarray  # (N,) bool: the agent sees the obstacle in this frame
+    detected: np.ndarray  # (N,) bool: the agent sees an obstacle in this frame
+    uv: np.ndarray | None = None  # (N, 2) where, as (ū, v̄) of Avoid-v0; None: the true one
 
 
 class Agent(Protocol):
@@ -154,8 +158,9 @@ class Observer(Protocol):
 
     def reset(self, seeds: Sequence[int]) -> None: ...
 
-    def observe(self, frames: np.ndarray, attitude: np.ndarray) -> np.ndarray:
-        """(N, H, W, 3) uint8 frames and (N, 3) attitudes (:class:`Sensed`) → (N, 9)."""
+    def observe(self, frames: np.ndarray, attitude: np.ndarray, active: np.ndarray) -> np.ndarray:
+        """(N, H, W, 3) uint8 frames and (N, 3) attitudes (:class:`Sensed`) → (N, 9); rows not
+        ``active`` need no answer."""
 
     def timings(self) -> dict[str, float]:
         """Seconds per stage (``"detector"``, ``"tracker"``) since :meth:`reset`."""
@@ -176,8 +181,10 @@ class VisionAgent:
         self.policy.reset(seeds)
 
     def act(self, sensed: Sensed) -> Decision:
-        estimate = self.observer.observe(sensed.frames, sensed.attitude)
-        return self.policy.act(Sensed(sensed.attitude, state=estimate))
+        active = np.ones(len(sensed.frames), bool) if sensed.active is None else sensed.active
+        estimate = self.observer.observe(sensed.frames, sensed.attitude, active)
+        decision = self.policy.act(Sensed(sensed.attitude, state=estimate))
+        return Decision(decision.action, decision.detected, uv=estimate[:, :2])
 
     def timings(self) -> dict[str, float]:
         return self.observer.timings() | self.policy.timings()
@@ -204,9 +211,14 @@ class CameraObserver:
         )
         self._seconds = {"detector": 0.0, "tracker": 0.0}
 
-    def observe(self, frames: np.ndarray, attitude: np.ndarray) -> np.ndarray:
+    def observe(self, frames: np.ndarray, attitude: np.ndarray, active: np.ndarray) -> np.ndarray:
         start = time.perf_counter()
-        maps = self.detector.predict_batch(list(frames))
+        rows = np.flatnonzero(active)
+        maps: list[np.ndarray | None] = [None] * len(frames)  # None: no frame (the tracker coasts)
+        if len(rows):
+            found = self.detector.predict_batch([frames[row] for row in rows])
+            for row, saliency in zip(rows, found, strict=True):
+                maps[row] = saliency
         middle = time.perf_counter()
         roll, pitch, heading = attitude.T
         observation = self._tracked.observe_maps(maps, roll, heading, pitch)

@@ -20,7 +20,9 @@ Why results are the same on every backend
 Vision agents
     For an agent that ``needs_frames`` the runner renders every encounter's camera frame at
     every step (``sim/render.py``, the env's render settings and scenery seed) and passes the
-    frames and the ownship attitude instead of the true state.
+    frames and the ownship attitude instead of the true state (and which encounters are still
+    flying: the others' frames are not run through the detector). Its *first detection* is the
+    first frame its track is on the obstacle (:func:`sees_the_obstacle`), not on clutter.
 
 Results file (JSON lines)
     A header line (suite, agent and a fingerprint of everything that decides the results: the
@@ -54,12 +56,13 @@ from skydodge.envs.avoid import AvoidTask, EnvConfig
 from skydodge.eval import EvalError
 from skydodge.eval.metrics import EncounterResult
 from skydodge.geometry import wrap_angle
-from skydodge.pipeline import Agent, AgentSpec, Sensed, make_agent
+from skydodge.pipeline import Agent, AgentSpec, Decision, Sensed, make_agent
 from skydodge.sim.camera import PinholeCamera
 from skydodge.sim.encounters import EncounterSpec, EncounterSuite, generate_suite, resolve_suite
 
 EVAL_SEED = 9001  # reserved for the evaluation Monte Carlo suites (data/suites/README.md)
 MANOEUVRE_DEG = 5.0  # a heading command this far off the mission heading is a manoeuvre
+DETECTION_TOLERANCE_PX = 10.0  # how far a track may sit from the obstacle and still be on it
 FORMAT = 1
 Backend = Literal["local", "ray"]
 
@@ -178,12 +181,14 @@ def fly(
             [own.roll, own.pitch, wrap_angle(own.yaw - world.mission_heading)]
         )
         sensed = (
-            Sensed(attitude, frames=frames)
+            Sensed(attitude, frames=frames, active=~done)
             if agent.needs_frames
             else Sensed(attitude, state=observation)
         )
         decision = agent.act(sensed)
-        seen = decision.detected & ~done & np.isnan(first_detection)
+        seen = (
+            sees_the_obstacle(decision, world.obstacle, config) & ~done & np.isnan(first_detection)
+        )
         first_detection[seen], first_range[seen] = world.time[seen], world.obstacle.range_m[seen]
         offset_deg = np.abs(np.clip(decision.action[:, 0], -1, 1)) * config.max_heading_change_deg
         turning = (offset_deg >= MANOEUVRE_DEG) & ~done & np.isnan(onset)
@@ -219,6 +224,19 @@ def fly(
         stage_s=agent.timings() | ({"render": render_s} if frames is not None else {}),
         encounter_frames=steps * num,
     )
+
+
+def sees_the_obstacle(decision: Decision, obstacle, config: EnvConfig) -> np.ndarray:
+    """Does each agent see *the obstacle* in this frame (N,)? A state agent sees the truth, so
+    its detection is one. A vision agent's track may be on a patch of ground: it counts only
+    with the obstacle in view and the track's centre within ``DETECTION_TOLERANCE_PX`` plus the
+    obstacle's radius (of a disc of its pixel count) of the obstacle's true centre."""
+    if decision.uv is None:
+        return decision.detected
+    half = np.array([config.camera.width, config.camera.height]) / 2
+    miss_px = np.linalg.norm(decision.uv * half - np.column_stack([obstacle.u, obstacle.v]), axis=1)
+    radius = np.sqrt(obstacle.pixels / np.pi)
+    return decision.detected & obstacle.visible & (miss_px <= DETECTION_TOLERANCE_PX + radius)
 
 
 def optional(value: float) -> float | None:
