@@ -36,6 +36,7 @@ for the others), so that the runner can report where a control loop's time goes.
 
 from __future__ import annotations
 
+import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -256,8 +257,10 @@ class AgentSpec(StrictModel):
         return shipped(POLICY) if self.name in ("vision", "oracle") else None
 
 
-def make_agent(spec: AgentSpec) -> Agent:
-    """Build the agent ``spec`` names (module docstring)."""
+def make_agent(spec: AgentSpec, threads: int = 0) -> Agent:
+    """Build the agent ``spec`` names (module docstring); ``threads`` > 0 caps the threads of
+    its networks (the detector's ONNX Runtime session, PyTorch for an SB3 policy), for a
+    worker that shares the machine with others."""
     if spec.name == "none":
         return StateAgent(Unequipped(), sees=False)
     if spec.name == "geometric":
@@ -265,6 +268,9 @@ def make_agent(spec: AgentSpec) -> Agent:
     if spec.name == "pilot":
         return PilotAgent()
     policy = load_policy(str(spec.policy_path))
+    if threads and "torch" in sys.modules:  # an SB3 policy (or a PyTorch detector) loaded it
+        sys.modules["torch"].set_num_threads(threads)
     if spec.name == "vision":
-        return VisionAgent(CameraObserver(make_method("cnn", spec.detector)), policy)
+        detector = make_method("cnn", spec.detector, threads=threads)
+        return VisionAgent(CameraObserver(detector), policy)
     return StateAgent(policy)

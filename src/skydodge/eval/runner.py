@@ -246,12 +246,13 @@ def optional(value: float) -> float | None:
 _built: dict[str, tuple[Agent, object]] = {}  # per worker process: agents and renderers
 
 
-def agent_and_renderer(run: RunConfig) -> tuple[Agent, object]:
+def agent_and_renderer(run: RunConfig, threads: int = 0) -> tuple[Agent, object]:
     """This process's agent (and renderer, for a vision agent), built once: loading a policy
-    and building the renderer's textures cost more than flying a chunk of a cheap agent."""
+    and building the renderer's textures cost more than flying a chunk of a cheap agent.
+    ``threads`` > 0 caps the agent's network threads (:func:`make_agent`)."""
     key = run.model_dump_json()
     if key not in _built:
-        agent, renderer = make_agent(run.agent), None
+        agent, renderer = make_agent(run.agent, threads), None
         if agent.needs_frames:
             from skydodge.sim.render import Renderer
 
@@ -262,11 +263,16 @@ def agent_and_renderer(run: RunConfig) -> tuple[Agent, object]:
 
 
 def fly_chunk(
-    indices: list[int], specs: list[EncounterSpec], suite_seed: int, run: RunConfig
+    indices: list[int],
+    specs: list[EncounterSpec],
+    suite_seed: int,
+    run: RunConfig,
+    threads: int = 0,
 ) -> list[dict]:
     """One task: fly a chunk of encounters with the agent and unequipped; its results-file
-    lines. A module-level function so that process pools and Ray can ship it by name."""
-    agent, renderer = agent_and_renderer(run)
+    lines. A module-level function so that process pools and Ray can ship it by name.
+    ``threads``: the worker's share of the machine's cores (0: all of them)."""
+    agent, renderer = agent_and_renderer(run, threads)
     seeds = [encounter_seeds(suite_seed, index) for index in indices]
     flight = fly(agent, specs, seeds, run.env, renderer)
     reference = flight
@@ -386,9 +392,12 @@ def run_local(tasks: list[Task], workers: int) -> Iterator[list[dict]]:
         for task in tasks:
             yield fly_chunk(*task)
         return
+    # Each worker's networks get its share of the cores: ONNX Runtime and PyTorch would each
+    # start a thread per core in every worker, and threads that outnumber the cores wait.
+    threads = max(1, (os.cpu_count() or 1) // workers)
     context = multiprocessing.get_context("spawn")  # no fork: the renderer and torch hold threads
     with ProcessPoolExecutor(workers, mp_context=context) as pool:
-        futures = [pool.submit(fly_chunk, *task) for task in tasks]
+        futures = [pool.submit(fly_chunk, *task, threads) for task in tasks]
         for future in as_completed(futures):
             yield future.result()
 
@@ -410,8 +419,8 @@ def run_ray(tasks: list[Task], workers: int) -> Iterator[list[dict]]:
         os.environ.setdefault("RAY_raylet_start_wait_time_s", "120")
         ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
     try:
-        remote = ray.remote(fly_chunk)
-        pending = [remote.remote(*task) for task in tasks]
+        remote = ray.remote(fly_chunk)  # one CPU per task, so one thread for its networks
+        pending = [remote.remote(*task, 1) for task in tasks]
         while pending:
             ready, pending = ray.wait(pending, num_returns=1)
             yield ray.get(ready[0])

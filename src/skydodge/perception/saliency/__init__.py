@@ -39,17 +39,20 @@ class SaliencyMethod(ABC):
         return [self.predict(image) for image in images]
 
 
-def make_method(name: str, weights: Path | None = None, backend: str = "auto") -> SaliencyMethod:
+def make_method(
+    name: str, weights: Path | None = None, backend: str = "auto", threads: int = 0
+) -> SaliencyMethod:
     """The detector called ``name`` (one of :data:`METHODS`).
 
     Learned detectors load ``weights`` (``.pt`` or ``.onnx``), by default the shipped model of
     their name (``models/detector_NAME.onnx``, else ``.pt``); ``backend`` is ``auto``, ``onnx``
-    or ``torch`` (``infer.LearnedSaliency``).
+    or ``torch`` (``infer.LearnedSaliency``); ``threads`` > 0 caps ONNX Runtime's threads.
     """
     if name in LEARNED:
         from skydodge.perception.saliency.infer import LearnedSaliency
 
-        return LearnedSaliency(name, Path(weights) if weights else default_weights(name), backend)
+        weights = Path(weights) if weights else default_weights(name)
+        return LearnedSaliency(name, weights, backend, threads)
     if name not in CLASSICAL:
         raise PerceptionError(f"unknown method {name!r}; choose one of {', '.join(METHODS)}")
     if weights is not None:
