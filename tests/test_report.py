@@ -149,6 +149,15 @@ def test_the_report_holds_every_table_with_its_numbers(results, tmp_path):
     assert "Not measured" not in text
 
 
+def test_a_parts_notes_head_its_section(results, tmp_path):
+    (results / "detector" / "NOTES.md").write_text("The reference trained half as long.\n")
+    write_report(results, tmp_path / "out")
+    text = (tmp_path / "out" / "report.md").read_text()
+    section = text.split("## Detector", 1)[1]
+    assert section.lstrip().startswith("The reference trained half as long.")
+    assert "**Detector**: `detector/NOTES.md`, `detector/all.json`" in text
+
+
 def test_the_claims_read_yes_from_the_numbers(results, tmp_path):
     write_report(results, tmp_path / "out")
     text = (tmp_path / "out" / "report.md").read_text()

@@ -7,7 +7,8 @@ and says from the numbers whether the method's two claims hold. The header lists
 behind every section, so each number can be traced back.
 
 Layout of the results folder (every part optional; a missing one is a "not measured yet"
-paragraph that gives the command producing it)::
+paragraph that gives the command producing it; a ``NOTES.md`` in a part's folder heads its
+section)::
 
     detector/*.json        skydodge detector eval --json     (one method or a list of them)
     tracking/*.json        skydodge track eval --json        (the stem names the configuration)
@@ -58,17 +59,32 @@ def write_report(results: Path, out: Path) -> list[Path]:
     """Write ``OUT/report.md``, ``OUT/report.html`` and the figures; return the two reports."""
     if not results.is_dir():
         raise EvalError(f"results folder not found: {results}")
-    sections = [
-        detector_section(results, out),
-        tracking_section(results, out),
-        learning_section(results, out),
-        safety_section(results, out),
-        bench_section(results, out),
-    ]
+    builders = {
+        "detector": detector_section,
+        "tracking": tracking_section,
+        "learning": learning_section,
+        "safety": safety_section,
+        "bench": bench_section,
+    }
+    sections = [with_notes(build(results, out), results / name) for name, build in builders.items()]
     text = render_markdown(sections, results)
     atomic_write_text(out / "report.md", text)
     atomic_write_text(out / "report.html", render_html(text))
     return [out / "report.md", out / "report.html"]
+
+
+def with_notes(section: Section, folder: Path) -> Section:
+    """A results folder's ``NOTES.md`` heads its section: what whoever made the results wants a
+    reader to know that the numbers cannot say (a schedule that differs, a subset of a suite)."""
+    notes = folder / "NOTES.md"
+    if notes.is_file():
+        try:
+            text = notes.read_text(encoding="utf-8").strip()
+        except (OSError, UnicodeDecodeError) as error:
+            raise EvalError(f"cannot read notes file {notes}: {error}") from None
+        section.body = f"{text}\n\n{section.body}"
+        section.sources.insert(0, notes)
+    return section
 
 
 def render_markdown(sections: list[Section], results: Path) -> str:
