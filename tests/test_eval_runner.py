@@ -16,7 +16,7 @@ from skydodge.eval.runner import (
     resolve_eval_suite,
     run_suite,
 )
-from skydodge.pipeline import AgentSpec, VisionAgent
+from skydodge.pipeline import AgentSpec, Sensed, VisionAgent
 from skydodge.sim.camera import PinholeCamera
 from skydodge.sim.encounters import CPA, OwnshipInit, spec_from_cpa
 from skydodge.sim.intruders import IntruderKind
@@ -217,3 +217,21 @@ def test_the_first_n_encounters_fly_exactly_as_in_the_whole_suite(tmp_path):
     whole, first = records("whole"), records("first", "--count", "2")
     assert first == whole[:2] and len(whole) == 6
     assert json.loads((tmp_path / "first.json").read_text())["suite"] == "mc:6:2 (first 2)"
+
+
+class AlwaysTurn:
+    def reset(self, num):
+        pass
+
+    def act(self, observation):
+        return np.ones((len(observation), 2))
+
+
+def test_the_vision_agent_flies_its_mission_until_it_first_tracks_something():
+    blind = VisionAgent(FrameRecorder(), AlwaysTurn())  # it never sees anything
+    blind.reset([0])
+    frames, attitude = np.zeros((1, 240, 320, 3), np.uint8), np.zeros((1, 3))
+    assert np.all(blind.act(Sensed(attitude, frames=frames)).action == 0.0)
+    tracking = VisionAgent(FixedTrack((0.5, 0.0)), AlwaysTurn())
+    tracking.reset([0])
+    assert np.all(tracking.act(Sensed(attitude, frames=frames)).action == 1.0)

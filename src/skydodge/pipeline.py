@@ -169,23 +169,32 @@ class Observer(Protocol):
 
 class VisionAgent:
     """The closed loop through the camera: an :class:`Observer` (detector + tracker) estimates
-    the obstacle state from the frames, and a policy trained on the true state flies on it."""
+    the obstacle state from the frames, and a policy trained on the true state flies on it.
+
+    Until its first confirmed track the agent flies its mission, as the unequipped aircraft
+    does: it has seen nothing to avoid, and the observation of "nothing seen yet" (no obstacle,
+    at the image centre) is a state no policy met in training, where an obstacle that is not
+    in view has left at the margin. From the first track on, the policy flies."""
 
     needs_frames = True
 
     def __init__(self, observer: Observer, policy: Policy) -> None:
         self.observer = observer
         self.policy = StateAgent(policy)
+        self._seen = np.zeros(0, bool)
 
     def reset(self, seeds: Sequence[int]) -> None:
         self.observer.reset(seeds)
         self.policy.reset(seeds)
+        self._seen = np.zeros(len(seeds), bool)
 
     def act(self, sensed: Sensed) -> Decision:
         active = np.ones(len(sensed.frames), bool) if sensed.active is None else sensed.active
         estimate = self.observer.observe(sensed.frames, sensed.attitude, active)
         decision = self.policy.act(Sensed(sensed.attitude, state=estimate))
-        return Decision(decision.action, decision.detected, uv=estimate[:, :2])
+        self._seen |= decision.detected
+        action = np.where(self._seen[:, None], decision.action, 0.0)  # 0: the mission heading
+        return Decision(action, decision.detected, uv=estimate[:, :2])
 
     def timings(self) -> dict[str, float]:
         return self.observer.timings() | self.policy.timings()
@@ -198,12 +207,13 @@ class CameraObserver:
     def __init__(self, detector: SaliencyMethod, config: EnvConfig | None = None) -> None:
         self.detector = detector
         self.config = config or EnvConfig()
-        self._tracked: TrackedObserver | None = None
+        self.tracked: TrackedObserver | None = None  # the tracks, after reset
+        self.maps: list[np.ndarray | None] = []  # the last frame's saliency maps (None: skipped)
         self._seconds = {"detector": 0.0, "tracker": 0.0}
 
     def reset(self, seeds: Sequence[int]) -> None:
         camera, config = self.config.camera, self.config
-        self._tracked = TrackedObserver(
+        self.tracked = TrackedObserver(
             (camera.width, camera.height),
             config.airframe.max_bank,
             config.dt,
@@ -222,7 +232,8 @@ class CameraObserver:
                 maps[row] = saliency
         middle = time.perf_counter()
         roll, pitch, heading = attitude.T
-        observation = self._tracked.observe_maps(maps, roll, heading, pitch)
+        observation = self.tracked.observe_maps(maps, roll, heading, pitch)
+        self.maps = maps
         self._seconds["detector"] += middle - start
         self._seconds["tracker"] += time.perf_counter() - middle
         return observation

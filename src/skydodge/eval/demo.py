@@ -26,8 +26,9 @@ from skydodge.envs.avoid import EnvConfig
 from skydodge.envs.overlay import INTRUDER, OWNSHIP, TEXT
 from skydodge.perception.saliency import make_method
 from skydodge.perception.track_cli import draw_tracking
-from skydodge.perception.track_eval import Frame, fly_rendered, make_observer
-from skydodge.perception.tracker import TrackerConfig
+from skydodge.perception.track_eval import Frame, fly_rendered
+from skydodge.perception.tracked import TrackedObserver
+from skydodge.pipeline import CameraObserver, Sensed, VisionAgent
 from skydodge.shipped import POLICY, shipped
 from skydodge.sim.encounters import EncounterSpec, GeneratorConfig, generate_suite
 
@@ -112,23 +113,26 @@ def run_demo(
 
 
 class VisionPilot:
-    """The vision agent for one flight, keeping what the video shows: frame → CNN saliency →
-    tracked observation → shipped policy → action."""
+    """The vision agent (``pipeline.py``) flying one encounter, keeping what the video shows:
+    the saliency map, the tracks and the action."""
 
     def __init__(self, config: EnvConfig) -> None:
-        self.detector = make_method("cnn")
-        self.policy = load_policy(str(shipped(POLICY)))
-        self.policy.reset(1)
-        self.observer = make_observer(config, TrackerConfig())
-        self.saliency = np.zeros((config.camera.height, config.camera.width), np.float32)
+        self.camera = CameraObserver(make_method("cnn"), config)
+        self.agent = VisionAgent(self.camera, load_policy(str(shipped(POLICY))))
+        self.agent.reset([0])
         self.action = np.zeros(2)
 
+    @property
+    def saliency(self) -> np.ndarray:
+        return self.camera.maps[0]
+
+    @property
+    def observer(self) -> TrackedObserver:
+        return self.camera.tracked
+
     def decide(self, frame: Frame) -> np.ndarray:
-        self.saliency = self.detector.predict(frame.image)
-        observation = self.observer.observe_maps(
-            [self.saliency], [frame.roll], [frame.heading_offset], [frame.pitch]
-        )
-        self.action = np.asarray(self.policy.act(observation), float)[0]
+        attitude = np.array([[frame.roll, frame.pitch, frame.heading_offset]])
+        self.action = self.agent.act(Sensed(attitude, frames=frame.image[None])).action[0]
         return self.action
 
 
