@@ -18,7 +18,7 @@ from skydodge.perception.saliency.infer import (
     save_weights,
 )
 from skydodge.perception.saliency.models import build
-from skydodge.perception.saliency.train import TrainConfig, train
+from skydodge.perception.saliency.train import TrainConfig, saliency_loss, train
 
 
 def sky_dataset(root: Path, count: int, seed: int) -> Path:
@@ -141,11 +141,39 @@ def test_training_refuses_to_overwrite_or_to_resume_something_else(sky, tmp_path
         train(data, tmp_path / "new.pt", TINY, val, resume=True, progress=False)
 
 
+def test_hard_negatives_are_the_brightest_clutter_not_a_targets_edge():
+    """One mined pixel (1/1024 of a 32×32 crop): a bright background pixel far from the target
+    adds its whole cross-entropy; the same pixel beside the target (its blurred edge) is spared."""
+    target = torch.zeros(1, 1, 32, 32)
+    target[..., 10:13, 10:13] = 1.0
+    logits = torch.full((1, 1, 32, 32), -6.0)
+    logits[..., 10:13, 10:13] = 6.0
+    far, beside = logits.clone(), logits.clone()
+    far[..., 25, 25] = beside[..., 13, 11] = 3.0
+
+    def mined(logit):
+        return float(
+            saliency_loss([logit], target, 0.0, 1 / 1024) - saliency_loss([logit], target, 0.0)
+        )
+
+    softplus = torch.nn.functional.softplus
+    assert mined(far) == pytest.approx(float(softplus(torch.tensor(3.0))), abs=1e-5)
+    assert mined(beside) == pytest.approx(float(softplus(torch.tensor(-6.0))), abs=1e-5)
+
+
 def test_training_learns_to_find_the_blob(sky, tmp_path):
     """A fixed-seed short run on easy frames finds the blobs on frames it has not seen."""
     data, val = sky
+    # Without hard negatives: the loss grows a term when mining starts, so the first and last
+    # epochs' losses would not compare (the mining has its own test above).
     config = TrainConfig(
-        epochs=3, steps_per_epoch=20, batch_size=8, crop_size=64, warmup_steps=5, seed=1
+        epochs=3,
+        steps_per_epoch=20,
+        batch_size=8,
+        crop_size=64,
+        warmup_steps=5,
+        hard_negatives=0.0,
+        seed=1,
     )
     history = train(data, tmp_path / "learn.pt", config, val, progress=False)
     assert history[-1]["train_loss"] < 0.85 * history[0]["train_loss"]

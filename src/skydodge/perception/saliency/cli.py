@@ -194,6 +194,13 @@ def detector_train(
     batch_size: Annotated[int, typer.Option(min=1)] = 16,
     crop_size: Annotated[int, typer.Option(min=32, help="Square crops, a multiple of 32.")] = 128,
     learning_rate: Annotated[float, typer.Option(min=0.0)] = 2e-3,
+    hard_negatives: Annotated[
+        float,
+        typer.Option(min=0.0, help="Share of each crop's background mined as hard negatives."),
+    ] = 0.005,
+    hard_negatives_from: Annotated[
+        float, typer.Option(min=0.0, max=1.0, help="Share of the run before hard negatives start.")
+    ] = 0.3,
     seed: Annotated[int, typer.Option(min=0)] = 0,
     resume: Annotated[bool, typer.Option(help="Continue from OUT.ckpt.")] = False,
     threads: Annotated[
@@ -219,6 +226,8 @@ def detector_train(
                 "batch_size": batch_size,
                 "crop_size": crop_size,
                 "learning_rate": learning_rate,
+                "hard_negatives": hard_negatives,
+                "hard_negatives_from": hard_negatives_from,
                 "seed": seed,
             },
             "detector train options",

@@ -16,7 +16,13 @@ configuration and a fingerprint of the data; resuming with different ones is ref
 ``side_weight``) on each deeply supervised side output. Cross-entropy alone is dominated by
 the background when the target is 3 pixels of a 16,384-pixel crop; the IoU term is normalised
 by the target's own size, so a 3-pixel target weighs as much as a 3,000-pixel one, and it
-leaves the crops without a target to the cross-entropy (``saliency_loss`` says why).
+leaves the crops without a target to the cross-entropy (``saliency_loss`` says why). A third
+term, online hard-negative mining, is the cross-entropy of each crop's hardest background
+pixels (``hard_negatives``, a share of the crop): the mean over 16,384 pixels barely notices
+a bright patch of ground texture, and that patch is exactly what becomes a false alarm. It is
+switched on only after ``hard_negatives_from`` of the run: mined from the first step, it pushes
+down the strongest response of a network that cannot yet tell a target from clutter, and the
+network learns to see nothing (300 steps found no target at all, against 7% without it).
 
 *Learning rate*: linear warm-up, then a cosine decay to 2% of the peak, AdamW.
 """
@@ -54,6 +60,12 @@ class TrainConfig(StrictModel):
     weight_decay: float = Field(1e-4, ge=0)
     warmup_steps: int = Field(100, ge=0)
     side_weight: float = Field(0.4, ge=0, description="weight of each deeply supervised side")
+    hard_negatives: float = Field(
+        0.005, ge=0, lt=1, description="share of each crop's background mined as hard negatives"
+    )
+    hard_negatives_from: float = Field(
+        0.3, ge=0, le=1, description="share of the run after which hard negatives are mined"
+    )
     validation_frames: int = Field(
         200, ge=1, description="frames held out of --data when no --val is given"
     )
@@ -128,20 +140,33 @@ def split(data: Path, val: Path | None, config: TrainConfig, progress: bool):
 # --------------------------------------------------------------------------------- loss
 
 
-def saliency_loss(logits: list, target, side_weight: float):
-    """BCE + soft IoU on the final map, plus ``side_weight`` × the same on each side output.
+def saliency_loss(logits: list, target, side_weight: float, hard_negatives: float = 0.0):
+    """BCE + soft IoU + hard-negative BCE on the final map, plus ``side_weight`` × the same on
+    each side output.
 
     The IoU term is taken over the crops that hold a target only: on an empty crop it would
     be ``Σp / (Σp + 1)``, whose gradient is steepest exactly when the response is already
     small, and with a third of the crops empty it drives the whole map to zero (the network
-    learns to see nothing). Cross-entropy alone teaches the empty crops.
+    learns to see nothing). Cross-entropy teaches the empty crops; the hard-negative term (the
+    mean cross-entropy of the ``hard_negatives`` share of background pixels that the network
+    gets most wrong, per crop, away from the targets' edges) makes it learn from the few that
+    matter there.
     """
     import torch.nn.functional as F
 
     has_target = target.sum((1, 2, 3)) > 0
+    # A target's edge pixels are half covered and blurred; they are not clutter, so the mining
+    # leaves a 2-pixel ring around every target alone.
+    clutter = 1.0 - F.max_pool2d(target, 5, stride=1, padding=2)
+    pixels = target[0].numel()
+    mined = min(max(1, round(hard_negatives * pixels)), pixels) if hard_negatives else 0
 
     def one(logit):
-        loss = F.binary_cross_entropy_with_logits(logit, target)
+        cross_entropy = F.binary_cross_entropy_with_logits(logit, target, reduction="none")
+        loss = cross_entropy.mean()
+        if mined:
+            background = (cross_entropy * clutter).flatten(1)
+            loss = loss + background.topk(mined, dim=1).values.mean()
         if has_target.any():
             probability, truth = logit[has_target].sigmoid(), target[has_target]
             intersection = (probability * truth).sum((1, 2, 3))
@@ -222,7 +247,13 @@ def train(
                 pixels, masks = (
                     torch.from_numpy(a).to(device) for a in train_frames.batch(config, rng)
                 )
-                loss = saliency_loss(network(normalise(pixels)), masks, config.side_weight)
+                mining = step >= config.hard_negatives_from * total
+                loss = saliency_loss(
+                    network(normalise(pixels)),
+                    masks,
+                    config.side_weight,
+                    config.hard_negatives if mining else 0.0,
+                )
                 optimiser.zero_grad(set_to_none=True)
                 loss.backward()
                 optimiser.step()
