@@ -43,7 +43,11 @@ def sky(tmp_path_factory) -> tuple[Path, Path]:
     return sky_dataset(folder / "train", 24, 0), sky_dataset(folder / "val", 8, 1)
 
 
-TINY = TrainConfig(epochs=2, steps_per_epoch=3, batch_size=4, crop_size=64, warmup_steps=2)
+# Mining from the first step: the resume test stands in for an interrupted run with a one-epoch
+# run, and where the mining starts depends on the run's length.
+TINY = TrainConfig(
+    epochs=2, steps_per_epoch=3, batch_size=4, crop_size=64, warmup_steps=2, hard_negatives_from=0
+)
 
 
 @pytest.mark.parametrize("architecture", ["cnn", "u2netp"])
