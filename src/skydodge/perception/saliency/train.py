@@ -155,11 +155,12 @@ def saliency_loss(logits: list, target, side_weight: float, hard_negatives: floa
     import torch.nn.functional as F
 
     has_target = target.sum((1, 2, 3)) > 0
-    # A target's edge pixels are half covered and blurred; they are not clutter, so the mining
-    # leaves a 2-pixel ring around every target alone.
-    clutter = 1.0 - F.max_pool2d(target, 5, stride=1, padding=2)
     pixels = target[0].numel()
     mined = min(max(1, round(hard_negatives * pixels)), pixels) if hard_negatives else 0
+    if mined:
+        # A target's edge pixels are half covered and blurred; they are not clutter, so the
+        # mining leaves a 2-pixel ring around every target alone.
+        clutter = 1.0 - F.max_pool2d(target, 5, stride=1, padding=2)
 
     def one(logit):
         cross_entropy = F.binary_cross_entropy_with_logits(logit, target, reduction="none")
