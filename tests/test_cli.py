@@ -92,6 +92,9 @@ def test_the_demo_flies_the_vision_agent_and_the_unequipped_aircraft(tmp_path, m
     vision, unequipped = summary["flights"]
     assert summary["encounter"] == "demo-short" and "vision" in result.output
     assert (vision["agent"], unequipped["agent"]) == ("vision", "none")
+    assert unequipped["avoiding_s"] is None and "avoiding from" in result.output
+    if vision["avoiding_s"] is not None:  # it avoids only what it tracks
+        assert vision["first_track_s"] <= vision["avoiding_s"]
     assert unequipped["outcome"] in ("NMAC", "collision") and unequipped["min_separation_m"] < 30
     frames = imageio.mimread(tmp_path / "demo.mp4", memtest=False)
     assert frames[0].shape == (480, 640 + 480, 3) and len(frames) >= 20

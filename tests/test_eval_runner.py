@@ -227,11 +227,29 @@ class AlwaysTurn:
         return np.ones((len(observation), 2))
 
 
-def test_the_vision_agent_flies_its_mission_until_it_first_tracks_something():
-    blind = VisionAgent(FrameRecorder(), AlwaysTurn())  # it never sees anything
-    blind.reset([0])
+class LoomingTrack(FixedTrack):
+    """A track that stays at ``uv`` and grows every frame: a collision course."""
+
+    def __init__(self, uv):
+        super().__init__(uv)
+        self.frame = 0
+
+    def observe(self, frames, attitude, active):
+        observation = super().observe(frames, attitude, active)
+        self.frame += 1
+        observation[:, 2] = 0.01 * self.frame
+        return observation
+
+
+def test_the_vision_agent_flies_its_mission_until_its_track_is_on_a_collision_course():
     frames, attitude = np.zeros((1, 240, 320, 3), np.uint8), np.zeros((1, 3))
-    assert np.all(blind.act(Sensed(attitude, frames=frames)).action == 0.0)
-    tracking = VisionAgent(FixedTrack((0.5, 0.0)), AlwaysTurn())
-    tracking.reset([0])
-    assert np.all(tracking.act(Sensed(attitude, frames=frames)).action == 1.0)
+
+    def actions(observer, count=15):
+        agent = VisionAgent(observer, AlwaysTurn())
+        agent.reset([0])
+        return [agent.act(Sensed(attitude, frames=frames)).action[0, 0] for _ in range(count)]
+
+    assert actions(FrameRecorder()) == [0.0] * 15  # it never sees anything
+    assert actions(FixedTrack((0.5, 0.0))) == [0.0] * 15  # it sees something that never nears
+    looming = actions(LoomingTrack((0.5, 0.0)))
+    assert looming[:10] == [0.0] * 10 and looming[10:] == [1.0] * 5  # judged over 1 s

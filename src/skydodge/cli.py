@@ -75,13 +75,21 @@ def demo(
     summary = run_demo(out, seed, env_config(config))
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=2))
     table = Table(title=f"skydodge demo — {summary['encounter']} ({summary['intruder']})")
-    for column in ("agent", "outcome", "min separation", "first track"):
+    for column in ("agent", "outcome", "min separation", "first track", "avoiding from"):
         table.add_column(column, justify="left" if column in ("agent", "outcome") else "right")
+
+    def when(flight: dict, event: str) -> str:
+        time_s = flight[f"{event}_s"]
+        return "–" if time_s is None else f"{time_s:.1f} s at {flight[f'{event}_range_m']:.0f} m"
+
     for flight in summary["flights"]:
-        first = flight["first_track_s"]
-        track = f"{first:.1f} s at {flight['first_track_range_m']:.0f} m" if first else "–"
+        separation = f"{flight['min_separation_m']:.0f} m"
         table.add_row(
-            flight["agent"], flight["outcome"], f"{flight['min_separation_m']:.0f} m", track
+            flight["agent"],
+            flight["outcome"],
+            separation,
+            when(flight, "first_track"),
+            when(flight, "avoiding"),
         )
     console.print(table)
     console.print(f"wrote {out / 'demo.mp4'}, {out / 'frame.png'} and {out / 'summary.json'}")

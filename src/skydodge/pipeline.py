@@ -22,7 +22,11 @@ a track on a patch of ground is not a detection of the obstacle). The agents:
 ``none``       unequipped: straight on, sees nothing
 =============  ===============================================================================
 
-``oracle`` and ``vision`` take any policy file in place of the shipped one.
+``oracle`` and ``vision`` take any policy file in place of the shipped one, and both fly their
+mission until the obstacle they observe is on a collision course, then hand over to the policy
+(``control/engage.py``): the policy knows how to avoid, the airman's rule of constant bearing
+and decreasing range tells when. ``sb3`` flies its policy from the first frame, as it was
+trained.
 
 Two rules keep an evaluation reproducible whatever machine or batch flies an encounter. An
 agent's randomness (the pilot's draws) comes from the seed that :meth:`Agent.reset` gives each
@@ -48,6 +52,7 @@ from pydantic import model_validator
 
 from skydodge.config import StrictModel
 from skydodge.control.baselines import Unequipped, geometric_rule, load_policy
+from skydodge.control.engage import EngagedPolicy
 from skydodge.control.pilots import PilotConfig, Policy, ScriptedPilot
 from skydodge.envs.avoid import STATE_FEATURES, EnvConfig
 from skydodge.perception.saliency import SaliencyMethod, make_method
@@ -171,30 +176,34 @@ class VisionAgent:
     """The closed loop through the camera: an :class:`Observer` (detector + tracker) estimates
     the obstacle state from the frames, and a policy trained on the true state flies on it.
 
-    Until its first confirmed track the agent flies its mission, as the unequipped aircraft
-    does: it has seen nothing to avoid, and the observation of "nothing seen yet" (no obstacle,
-    at the image centre) is a state no policy met in training, where an obstacle that is not
-    in view has left at the margin. From the first track on, the policy flies."""
+    The agent flies its mission until the tracked obstacle is on a collision course
+    (``control/engage.py``), then the policy flies. The judgement matters more here than on the
+    true state: a track on a patch of ground or a cloud's edge streams across the image as the
+    aircraft flies, so it never engages the policy, where turning for the first confirmed track
+    would turn for clutter. It also keeps the policy from the observation of "nothing seen
+    yet" (no obstacle, at the image centre), a state no policy met in training."""
 
     needs_frames = True
 
     def __init__(self, observer: Observer, policy: Policy) -> None:
         self.observer = observer
-        self.policy = StateAgent(policy)
-        self._seen = np.zeros(0, bool)
+        self.engagement = EngagedPolicy(policy)
+        self.policy = StateAgent(self.engagement)
+
+    @property
+    def engaged(self) -> np.ndarray:
+        """(N,) bool: the policy flies (the tracked obstacle was judged on a collision course)."""
+        return self.engagement.engaged
 
     def reset(self, seeds: Sequence[int]) -> None:
         self.observer.reset(seeds)
         self.policy.reset(seeds)
-        self._seen = np.zeros(len(seeds), bool)
 
     def act(self, sensed: Sensed) -> Decision:
         active = np.ones(len(sensed.frames), bool) if sensed.active is None else sensed.active
         estimate = self.observer.observe(sensed.frames, sensed.attitude, active)
         decision = self.policy.act(Sensed(sensed.attitude, state=estimate))
-        self._seen |= decision.detected
-        action = np.where(self._seen[:, None], decision.action, 0.0)  # 0: the mission heading
-        return Decision(action, decision.detected, uv=estimate[:, :2])
+        return Decision(decision.action, decision.detected, uv=estimate[:, :2])
 
     def timings(self) -> dict[str, float]:
         return self.observer.timings() | self.policy.timings()
@@ -284,4 +293,4 @@ def make_agent(spec: AgentSpec, threads: int = 0) -> Agent:
     if spec.name == "vision":
         detector = make_method("cnn", spec.detector, threads=threads)
         return VisionAgent(CameraObserver(detector), policy)
-    return StateAgent(policy)
+    return StateAgent(EngagedPolicy(policy) if spec.name == "oracle" else policy)

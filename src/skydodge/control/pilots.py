@@ -38,9 +38,10 @@ import numpy as np
 from pydantic import Field, model_validator
 
 from skydodge.config import StrictModel
+from skydodge.control.engage import CollisionCourse, on_collision_course
 from skydodge.envs.avoid import STATE_FEATURES
 
-U, SIZE, VISIBLE = (STATE_FEATURES.index(name) for name in ("u", "size", "visible"))
+U, VISIBLE = STATE_FEATURES.index("u"), STATE_FEATURES.index("visible")
 CRUISE, AVOID, HOLD, RETURN = range(4)
 
 
@@ -99,6 +100,14 @@ class ScriptedPilot:
 
     def __init__(self, config: PilotConfig | None = None, seed: int = 0) -> None:
         self.config = config or PilotConfig()
+        cfg = self.config  # the pilot watches the bearing across the image only
+        self.judgement = CollisionCourse(
+            judge_s=cfg.judge_s,
+            steady_rate=cfg.steady_rate,
+            miss_ratio=0.0,
+            axes=("u",),
+            frame_rate_hz=cfg.frame_rate_hz,
+        )
         self.rng = np.random.default_rng(seed)
         self.reset(1)
 
@@ -122,12 +131,8 @@ class ScriptedPilot:
         before = self.seen[self.delay + cfg.judge_frames, rows]
         in_view = perceived[:, VISIBLE] > 0.5
         drift = (perceived[:, U] - before[:, U]) / cfg.judge_s
-        colliding = (
-            in_view
-            & (before[:, VISIBLE] > 0.5)
-            & (np.abs(drift) < cfg.steady_rate)
-            & (perceived[:, SIZE] > before[:, SIZE])
-        )
+        window = self.seen[self.delay + np.arange(cfg.judge_frames + 1)[:, None], rows]
+        colliding = on_collision_course(window, self.judgement)
         # A collision course commits to turning away from the obstacle's side of the image,
         # or behind it if its bearing drifts inward (module docstring).
         spotted = colliding & (self.phase != AVOID)

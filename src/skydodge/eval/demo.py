@@ -7,8 +7,9 @@ turns the tracked state into ``(ψ_ref, φ_ref)``. The same encounter is flown a
 avoidance. The video shows, side by side, the camera view (saliency overlay, candidate blobs,
 the track with its 2-σ ellipse, predicted path and τ, the commanded angles) and a top-down map
 of both flights; ``frame.png`` is one still of it (the camera when the track was confirmed,
-beside the map of both whole flights: the picture for a README); ``summary.json`` holds the
-outcome of each flight.
+beside the map of both whole flights: the picture for a README; the camera when the agent
+judged the track to be on a collision course and began to avoid, if it did, else when its first
+track was confirmed); ``summary.json`` holds the outcome of each flight.
 """
 
 from __future__ import annotations
@@ -45,6 +46,8 @@ class DemoFlight:
     positions: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list)
     first_track_s: float | None = None
     first_track_range_m: float | None = None
+    avoiding_s: float | None = None  # when the policy took over (control/engage.py)
+    avoiding_range_m: float | None = None
 
     def summary(self) -> dict[str, Any]:
         last = self.infos[-1]
@@ -56,6 +59,8 @@ class DemoFlight:
             "min_vertical_m": last["min_vertical_m"],
             "first_track_s": self.first_track_s,
             "first_track_range_m": self.first_track_range_m,
+            "avoiding_s": self.avoiding_s,
+            "avoiding_range_m": self.avoiding_range_m,
         }
 
 
@@ -94,6 +99,10 @@ def run_demo(
         if vision.first_track_s is None and pilot.observer.tracker.confirmed[0]:
             vision.first_track_s = frame.info["time_s"]
             vision.first_track_range_m = frame.info["range_m"]
+            still = camera
+        if vision.avoiding_s is None and pilot.agent.engaged[0]:
+            vision.avoiding_s = frame.info["time_s"]
+            vision.avoiding_range_m = frame.info["range_m"]
             still = camera
         map_view = draw_flights(vision.positions, unequipped.positions[: len(vision.positions)])
         views.append(np.hstack([camera, map_view]))
