@@ -11,7 +11,7 @@ SHAPE = (60, 80)
 def blob_map() -> np.ndarray:
     saliency = np.zeros(SHAPE, np.float32)
     saliency[20:23, 30:33] = 0.8  # the target: 9 px centred on pixel (31, 21)
-    saliency[21, 31] = 0.9
+    saliency[21, 31] = 0.99  # its peak confirms it (module doc of obstacle.py, step 1)
     saliency[50:52, 70:72] = 1.0  # brighter clutter, far away
     return saliency
 
@@ -22,8 +22,8 @@ def test_candidates_have_centred_coordinates_pixel_count_peak_and_mean():
     clutter, target = extraction.candidates  # strongest (highest peak) first
     assert (clutter.u, clutter.v, clutter.pixels, clutter.peak) == (31.0, 21.0, 4, 1.0)
     assert target.u == pytest.approx(31.5 - 40) and target.v == pytest.approx(21.5 - 30)
-    assert target.pixels == 9 and target.peak == pytest.approx(0.9)
-    assert target.mean == pytest.approx((8 * 0.8 + 0.9) / 9)
+    assert target.pixels == 9 and target.peak == pytest.approx(0.99)
+    assert target.mean == pytest.approx((8 * 0.8 + 0.99) / 9)
     assert extraction.chosen == clutter  # no track: the strongest
 
 
@@ -38,8 +38,8 @@ def test_gating_rejects_a_far_clutter_blob():
 
 def test_a_fragment_nearer_the_predicted_centre_does_not_replace_the_target_s_body():
     saliency = np.zeros(SHAPE, np.float32)
-    saliency[20:26, 30:36] = 0.9  # the body, 36 px, centred 6 px left of the prediction
-    saliency[23, 39] = 0.7  # a one-pixel wingtip, 0.5 px from the predicted centre
+    saliency[20:26, 30:36] = 0.99  # the body, 36 px, centred 6 px left of the prediction
+    saliency[23, 39] = 0.98  # a one-pixel wingtip, 0.5 px from the predicted centre
     predicted = np.array([39.0 - 40, 23.0 - 30, np.log(36.0)])
     gate = Gate(predicted, np.diag([9.0, 9.0, 0.1]), threshold=13.8)
     chosen = extract(saliency, SHAPE, gate).chosen
@@ -54,6 +54,15 @@ def test_the_threshold_adapts_to_a_bright_map_above_its_floor():
     bright[10:12, 10:12] = 0.7
     assert detection_threshold(bright) == pytest.approx(0.8, abs=1e-3)
     assert extract(bright, SHAPE).candidates == []
+
+
+def test_a_blob_is_outlined_at_the_threshold_and_confirmed_by_its_peak():
+    saliency = np.zeros(SHAPE, np.float32)
+    saliency[10:14, 10:14] = 0.6  # 16 px above the threshold of 0.5 …
+    saliency[11, 11] = 0.985  # … confirmed by one pixel: all 16 are the target's
+    saliency[40:44, 40:44] = 0.97  # a strong response that never reaches the confirmation
+    (blob,) = extract(saliency, SHAPE).candidates
+    assert blob.pixels == 16 and blob.peak == pytest.approx(0.985)
 
 
 @pytest.mark.parametrize(
@@ -85,9 +94,9 @@ def test_bad_maps_are_flagged_and_the_tracking_loop_coasts_through_them(saliency
 
 def test_a_blob_cut_by_the_margin_is_a_partial_measurement():
     saliency = np.zeros(SHAPE, np.float32)
-    saliency[20:26, 0:3] = 0.9  # cut by the left margin: u and O are the visible part's
-    saliency[0:2, 40:44] = 0.9  # cut by the top margin
-    saliency[40:43, 40:43] = 0.9  # whole
+    saliency[20:26, 0:3] = 0.99  # cut by the left margin: u and O are the visible part's
+    saliency[0:2, 40:44] = 0.99  # cut by the top margin
+    saliency[40:43, 40:43] = 0.99  # whole
     left, whole, top = extract(saliency, SHAPE).candidates  # by saliency mass: 18, 9, 8 px
     assert (left.cut_u, left.cut_v, top.cut_u, top.cut_v, whole.cut) == (1, 0, 0, 1, 0)
     np.testing.assert_allclose(left.measured(), [1.5 - 40, 23.0 - 30, np.nan])  # no ln O
@@ -105,7 +114,7 @@ def test_a_blob_cut_by_the_margin_is_a_partial_measurement():
 
 def test_a_confirmed_track_re_acquires_a_jumped_target_within_its_radius_only():
     saliency = np.zeros(SHAPE, np.float32)
-    saliency[20:30, 40:50] = 0.9  # 100 px centred at (5, -5): 25 px from the prediction
+    saliency[20:30, 40:50] = 0.99  # 100 px centred at (5, -5): 25 px from the prediction
     predicted, covariance = np.array([-20.0, -5.0, np.log(100.0)]), np.diag([4.0, 4.0, 0.1])
     extraction = extract(saliency, SHAPE, Gate(predicted, covariance, 13.8, reacquire_px=30.0))
     assert extraction.reacquired and extraction.chosen.pixels == 100

@@ -74,8 +74,8 @@ def target_mask():
 
 def test_detection_of_a_hand_made_map_with_a_known_answer():
     saliency = np.zeros((60, 80), np.float32)
-    saliency[21:26, 31:36] = 0.9  # 25 px, centroid (33.5, 23.5): 2√2 px from the truth
-    saliency[50:52, 70:72] = 0.6  # weaker: a false alarm
+    saliency[21:26, 31:36] = 0.99  # 25 px, centroid (33.5, 23.5): 2√2 px from the truth
+    saliency[50:52, 70:72] = 0.98  # weaker: a false alarm
     score = score_frame(saliency, target_mask())
     assert score.band == "<10" and score.detected and score.false_alarms == 1
     assert score.centroid_err_px == pytest.approx(2 * np.sqrt(2))
@@ -84,7 +84,7 @@ def test_detection_of_a_hand_made_map_with_a_known_answer():
 
 def test_the_strongest_blob_is_the_highest_peak_even_when_smaller():
     saliency = np.zeros((60, 80), np.float32)
-    saliency[40:55, 5:25] = 0.7  # big, weaker clutter
+    saliency[40:55, 5:25] = 0.98  # big, weaker clutter
     saliency[21, 31] = 1.0  # the target's one bright pixel
     blobs = find_blobs(saliency)
     assert (blobs[0].x, blobs[0].y, blobs[0].pixels) == (31.5, 21.5, 1)
@@ -99,12 +99,13 @@ def test_the_ground_truth_box_grows_by_three_pixels():
     assert truth.contains(30, 17) and not truth.contains(30, 16.9)
 
 
-def test_the_threshold_floor_ignores_a_faint_response_and_a_miss_is_a_false_alarm():
+def test_faint_and_unconfirmed_responses_are_ignored_and_a_miss_is_a_false_alarm():
     faint = np.zeros((60, 80), np.float32)
-    faint[21, 31] = 0.4
+    faint[21, 31] = 0.4  # under the threshold's floor
+    faint[40:42, 40:42] = 0.9  # above it, but its peak does not confirm it
     assert find_blobs(faint) == []
     miss = np.zeros((60, 80), np.float32)
-    miss[5, 70] = 0.8
+    miss[5, 70] = 0.99
     score = score_frame(miss, target_mask())
     assert not score.detected and score.false_alarms == 1 and score.centroid_err_px is None
 

@@ -134,7 +134,7 @@ def test_a_looming_target_takes_the_track_from_a_clutter_blob_that_held_it():
         if t >= 0.5:
             side = 2 * 3.0 / (3.5 - t)  # 2 px at τ = 3 s, 4 px at 1.5 s
             top, left = int(20 - side / 2), int(55 - side / 2)
-            saliency[top : top + round(side), left : left + round(side)] = 0.8
+            saliency[top : top + round(side), left : left + round(side)] = 0.99
         return saliency
 
     owners = []
@@ -152,7 +152,7 @@ def test_without_a_faster_looming_rival_the_track_stays():
     observer = TrackedObserver((WIDTH, HEIGHT), MAX_BANK, 0.1)
     for _ in range(30):  # two fixed blobs: neither closes, the first track keeps the obstacle
         saliency = square(10, 40)
-        saliency[20:24, 55:59] = 0.8
+        saliency[20:24, 55:59] = 0.99
         observer.observe_maps([saliency], [0.0], [0.0])
     assert observer.tracker.image_state()[0][0, 0] == pytest.approx(12 - WIDTH / 2, abs=0.5)
     assert observer.challenger.confirmed[0]

@@ -1,11 +1,18 @@
 """The obstacle's image state from a saliency map: candidate blobs, and which one is the obstacle.
 
-1. *Threshold.* A map is thresholded at ``max(0.5, min(2·mean, 1))``, the rule the detection
-   metrics use (``saliency/metrics.py``), so what the evaluation calls a detection is what the
-   runtime sees. Twice the mean is the adaptive threshold of the salient-object literature: a
-   map that lights up a large area (a big target, a bright cloud edge) raises its own bar. The
-   floor of 0.5 keeps a faint background response from becoming blobs, since a map of empty
-   sky, or of a target a few pixels big, has a mean near zero.
+1. *Threshold, with hysteresis.* A map is thresholded at ``max(0.5, min(2·mean, 1))``, the
+   rule the detection metrics use (``saliency/metrics.py``), so what the evaluation calls a
+   detection is what the runtime sees. Twice the mean is the adaptive threshold of the
+   salient-object literature: a map that lights up a large area (a big target, a bright cloud
+   edge) raises its own bar. The floor of 0.5 keeps a faint background response from becoming
+   blobs, since a map of empty sky, or of a target a few pixels big, has a mean near zero. A
+   component is kept only if its peak reaches :data:`CONFIRM_PEAK` (0.98): hysteresis, as in
+   Canny's edge detector — the low threshold draws the blob's outline, so that its pixel count
+   is the target's, and the high one decides whether there is a blob at all. The level was
+   chosen on the validation set (seed 11, 300 frames) with the shipped CNN as the one that
+   maximises detections minus false alarms per frame: Pd − FA is 0.555 at 0.98 against −0.05
+   without it, false alarms fall from 0.72 to 0.03 per frame, Pd from 0.66 to 0.59 (0.92 to
+   0.88 for targets of 10 px or more), and the size error is unchanged.
 2. *Candidates* are the 8-connected components above the threshold (OpenCV), each with its
    saliency-weighted centre ``(u, v)`` (DESIGN.md: u right, v down, from the image centre), its
    pixel count ``O``, and its peak and mean saliency. They are ordered strongest first: highest
@@ -50,6 +57,7 @@ import cv2
 import numpy as np
 
 THRESHOLD_FLOOR = 0.5
+CONFIRM_PEAK = 0.98  # a blob's peak saliency must reach this (module doc, step 1)
 
 
 def detection_threshold(saliency: np.ndarray) -> float:
@@ -75,10 +83,9 @@ class Blobs:
         return len(self.x)
 
 
-def label_blobs(saliency: np.ndarray, threshold: float | None = None) -> Blobs:
-    """The 8-connected blobs of a finite map at ``threshold`` (default: module doc, step 1)."""
-    threshold = detection_threshold(saliency) if threshold is None else threshold
-    binary = (saliency >= threshold).astype(np.uint8)
+def label_blobs(saliency: np.ndarray) -> Blobs:
+    """The 8-connected blobs of a finite map (module doc, step 1)."""
+    binary = (saliency >= detection_threshold(saliency)).astype(np.uint8)
     count, labels = cv2.connectedComponents(binary, connectivity=8)
     inside = labels > 0
     label = labels[inside] - 1
@@ -96,6 +103,7 @@ def label_blobs(saliency: np.ndarray, threshold: float | None = None) -> Blobs:
     cut_x = np.bincount(label, (cols == 0) | (cols == width - 1), n) > 0
     cut_y = np.bincount(label, (rows == 0) | (rows == height - 1), n) > 0
     order = np.lexsort((-mass, -peak))
+    order = order[peak[order] >= CONFIRM_PEAK]
     return Blobs(
         x[order], y[order], pixels[order], peak[order], mass[order], cut_x[order], cut_y[order]
     )

@@ -29,7 +29,10 @@ sees every frame, and one from which ``drop_fraction`` of the frames are taken a
 
 :class:`TruthNoiseSaliency` is a benchmark and test aid, *not a detector*: it makes saliency
 maps from the renderer's exact coverage plus pixel noise, random clutter spots and random
-target dropouts, so the tracker can be developed and judged without a trained CNN.
+target dropouts, so the tracker can be developed and judged without a trained CNN. Like the
+CNN, it is sure of what it reports: a covered pixel and a clutter spot's centre reach 1, so
+both pass the extractor's confirmation (``perception/obstacle.py``), and a target's partly
+covered edge pixels are what the threshold outlines.
 """
 
 from __future__ import annotations
@@ -62,11 +65,14 @@ SaliencySource = Callable[[np.ndarray, GroundTruth], np.ndarray]
 class TruthNoiseConfig(StrictModel):
     """How :class:`TruthNoiseSaliency` spoils the exact coverage."""
 
-    contrast: float = Field(0.9, gt=0, le=1, description="response of a fully covered pixel")
+    contrast: float = Field(1.0, gt=0, le=1, description="response of a fully covered pixel")
     noise_std: float = Field(0.1, ge=0, description="Gaussian pixel noise")
     miss_probability: float = Field(0.05, ge=0, le=1, description="frames the target is missed")
     clutter_per_frame: float = Field(0.3, ge=0, description="mean clutter spots per frame")
     clutter_sigma_px: tuple[float, float] = Field((0.6, 2.0), description="spot sizes (σ, px)")
+    clutter_peak: tuple[float, float] = Field(
+        (1.0, 1.5), description="spot amplitudes, before clipping to 1"
+    )
 
 
 class TruthNoiseSaliency:
@@ -90,7 +96,7 @@ class TruthNoiseSaliency:
             box = (slice(max(0, int(y - 4 * sigma)), int(y + 4 * sigma) + 1),
                    slice(max(0, int(x - 4 * sigma)), int(x + 4 * sigma) + 1))  # fmt: skip
             distance2 = (rows[box] + 0.5 - y) ** 2 + (cols[box] + 0.5 - x) ** 2
-            response[box] += rng.uniform(0.6, 1.0) * np.exp(-distance2 / (2 * sigma**2))
+            response[box] += rng.uniform(*cfg.clutter_peak) * np.exp(-distance2 / (2 * sigma**2))
         return np.clip(response, 0.0, 1.0).astype(np.float32)
 
 
