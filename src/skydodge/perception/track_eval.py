@@ -30,9 +30,9 @@ sees every frame, and one from which ``drop_fraction`` of the frames are taken a
 :class:`TruthNoiseSaliency` is a benchmark and test aid, *not a detector*: it makes saliency
 maps from the renderer's exact coverage plus pixel noise, random clutter spots and random
 target dropouts, so the tracker can be developed and judged without a trained CNN. Like the
-CNN, it is sure of what it reports: a covered pixel and a clutter spot's centre reach 1, so
-both pass the extractor's confirmation (``perception/obstacle.py``), and a target's partly
-covered edge pixels are what the threshold outlines.
+CNN, it is sure of what it reports: a pixel the target covers at least half (a mask pixel)
+and a clutter spot's centre reach 1, so both pass the extractor's confirmation
+(``perception/obstacle.py``); a less covered edge pixel responds with its coverage.
 """
 
 from __future__ import annotations
@@ -88,7 +88,8 @@ class TruthNoiseSaliency:
         height, width = truth.coverage.shape
         response = rng.normal(0.0, cfg.noise_std, (height, width))
         if rng.random() >= cfg.miss_probability:
-            response += cfg.contrast * truth.coverage
+            covered = truth.coverage >= 0.5  # the mask's pixels: reported with certainty
+            response += cfg.contrast * np.where(covered, 1.0, truth.coverage)
         rows, cols = np.mgrid[0:height, 0:width]
         for _ in range(rng.poisson(cfg.clutter_per_frame)):
             y, x = rng.uniform(0, height), rng.uniform(0, width)
