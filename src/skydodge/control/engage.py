@@ -5,11 +5,11 @@ the image, but not *whether* it has to: one frame of ``(u, v, O)`` cannot tell a
 collision course from one that will pass, and turning for one that would pass is what induces
 near mid-air collisions (a crossing intruder drifts across the image toward the side it is
 heading for, so turning away from its side turns into its path). What tells them apart is the
-airman's rule, *constant bearing, decreasing range*: over ``judge_s`` the obstacle has stayed in
-view, its bearing has drifted less than ``steady_rate`` per second (in normalised image units,
-``ū = u / (w/2)``) along every judged axis, and it has grown. The scripted pilot
-(``pilots.py``) judges by exactly this before it turns; :class:`EngagedPolicy` gives the same
-judgement to any policy.
+airman's rule, *constant bearing, decreasing range*: the obstacle is in view now and was
+``judge_s`` ago, its bearing has drifted less than ``steady_rate`` per second since (in
+normalised image units, ``ū = u / (w/2)``) along every judged axis, and it has grown. The
+scripted pilot (``pilots.py``) judges by exactly this before it turns; :class:`EngagedPolicy`
+gives the same judgement to any policy.
 
 Why it holds for a camera on a straight-flying aircraft: an obstacle on a collision course
 stays at the image point of the collision (its bearing is constant) while it looms, whereas one
