@@ -6,10 +6,10 @@ turns the tracked state into ``(ψ_ref, φ_ref)``. The same encounter is flown a
 (straight on), which is what makes the outcome meaningful: the encounter is an NMAC without
 avoidance. The video shows, side by side, the camera view (saliency overlay, candidate blobs,
 the track with its 2-σ ellipse, predicted path and τ, the commanded angles) and a top-down map
-of both flights; ``frame.png`` is one still of it (the camera when the track was confirmed,
-beside the map of both whole flights: the picture for a README; the camera when the agent
-judged the track to be on a collision course and began to avoid, if it did, else when its first
-track was confirmed); ``summary.json`` holds the outcome of each flight.
+of both flights; ``frame.png`` is one still of it (the camera when the agent judged its track
+to be on a collision course and began to avoid or, if it never did, when its first track was
+confirmed, beside the map of both whole flights: the picture for a README); ``summary.json``
+holds the outcome of each flight.
 """
 
 from __future__ import annotations
