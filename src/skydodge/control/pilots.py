@@ -127,11 +127,11 @@ class ScriptedPilot:
         self.seen = np.roll(self.seen, 1, axis=0)
         self.seen[0] = observation
         rows = np.arange(len(self.delay))
-        perceived = self.seen[self.delay, rows]
-        before = self.seen[self.delay + cfg.judge_frames, rows]
+        # What it saw from its delay back over judge_s, newest first.
+        window = self.seen[self.delay + np.arange(cfg.judge_frames + 1)[:, None], rows]
+        perceived, before = window[0], window[-1]
         in_view = perceived[:, VISIBLE] > 0.5
         drift = (perceived[:, U] - before[:, U]) / cfg.judge_s
-        window = self.seen[self.delay + np.arange(cfg.judge_frames + 1)[:, None], rows]
         colliding = on_collision_course(window, self.judgement)
         # A collision course commits to turning away from the obstacle's side of the image,
         # or behind it if its bearing drifts inward (module docstring).
