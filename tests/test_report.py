@@ -113,7 +113,7 @@ def learning_summary(ppo_median: float) -> dict:
 def results(tmp_path):
     """A results folder with every part."""
     root = tmp_path / "results"
-    for part in ("detector", "tracking", "learning", "safety", "bench"):
+    for part in ("detector", "tracking", "learning", "safety", "sight", "bench"):
         (root / part).mkdir(parents=True)
     detectors = [detector_result("cnn", 0.6), detector_result("tophat", 0.3)]
     (root / "detector" / "all.json").write_text(json.dumps(detectors))
@@ -125,6 +125,9 @@ def results(tmp_path):
     (root / "learning" / "learning_curves.png").write_bytes(PNG + b"stand-in")
     write_safety(root / "safety", "geometric")
     write_safety(root / "safety", "none")
+    seen = {"range_median_m": 321.4, "before_nmac": 0.99, "lead_median_s": 3.456}
+    sight = {"suite": "mc", "by_intruder": {"fixed_wing": {"colliding": 10, "px_4": seen}}}
+    (root / "sight" / "mc.json").write_text(json.dumps(sight))
     bench = {"pipeline_hz": 123.456, "stage_ms": {"render": 4.5}, "agent": "oracle"}
     (root / "bench" / "pipeline.json").write_text(json.dumps(bench))
     return root
@@ -142,6 +145,7 @@ def test_the_report_holds_every_table_with_its_numbers(results, tmp_path):
     # geometric: 1 NMAC of 10 colliding; none: 10 of 10. Misses over the colliding: 50 and 200.
     assert "| geometric | 20 (10) | 10.0% | 0.100 | 0.0% | 95.0% | 118 | 200 | 100 |" in text
     assert "| none | 20 (10) | 100.0% | 1.000 | 0.0% | 50.0% | 50 | 50 | 0 |" in text
+    assert "| mc | fixed_wing | 10 | 321 m · 99.0% · 3.46 s |" in text
     assert "| pipeline_hz | 123.5 |" in text and "| stage_ms.render | 4.5 |" in text
     # Provenance: every section names its files, relative to the results folder.
     assert "**Detector**: `detector/all.json`" in text
@@ -186,7 +190,7 @@ def test_figures_are_png_files_and_the_html_page_embeds_them(results, tmp_path):
     assert (out / "learning_curves.png").read_bytes() == PNG + b"stand-in"  # copied as is
     page = (out / "report.html").read_text()
     assert page.startswith("<!DOCTYPE html>") and "<style>" in page
-    assert page.count("<table") == 5  # detector, tracking, learning, safety, bench
+    assert page.count("<table") == 6  # detector, tracking, learning, safety, sight, bench
     assert 'src="detector_curves.png"' in page and 'src="learning_curves.png"' in page
 
 
@@ -205,11 +209,12 @@ def test_a_missing_part_says_which_command_measures_it(tmp_path):
     results.mkdir()
     write_report(results, tmp_path / "out")
     text = (tmp_path / "out" / "report.md").read_text()
-    assert text.count("Not measured yet") == 5
+    assert text.count("Not measured yet") == 6
     assert f"skydodge track eval --method cnn --json {results / 'tracking' / 'cnn.json'}" in text
     assert f"skydodge eval --suite mc:1000 --agent vision --json {results / 'safety'}" in text
     assert "skydodge detector eval --data DATA" in text and "skydodge policy compare" in text
     assert "skydodge bench detector --json" in text
+    assert f"skydodge sim sight --suite mc:1000 --json {results}/sight/mc1000.json" in text
     assert not list((tmp_path / "out").glob("*.png"))
 
 

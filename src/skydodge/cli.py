@@ -138,6 +138,41 @@ def sim_suite(
     console.print(f"wrote {out}: {count} encounters, {colliding} colliding unequipped")
 
 
+@sim_app.command("sight")
+def sim_sight(
+    suite: Annotated[str, typer.Option(help="Shipped suite, suite file, or mc:N[:SEED].")],
+    json_out: Annotated[Path, typer.Option("--json", help="Figures to write (.json).")],
+    config: ConfigOption = None,
+) -> None:
+    """When the camera first sees each intruder kind, against when it enters the NMAC cylinder.
+
+    A target that covers no pixel before the NMAC is out of reach of any detector: the bound
+    the camera puts on the vision agent (``sim/sight.py``).
+    """
+    from skydodge.eval.runner import resolve_eval_suite
+    from skydodge.sim.sight import sight_lines
+
+    figures = sight_lines(resolve_eval_suite(suite), env_config(config).camera)
+    table = Table(title=f"what the camera sees before an NMAC, {suite}")
+    levels = [key for key in next(iter(figures["by_intruder"].values()), {}) if key != "colliding"]
+    for column in ["intruder", "colliding", *(f"O ≥ {key[3:]} px" for key in levels)]:
+        table.add_column(column)
+    for kind, row in figures["by_intruder"].items():
+        cells = [
+            f"{_metres(row[key]['range_median_m'])}, before NMAC {row[key]['before_nmac']:.0%}, "
+            f"lead {row[key]['lead_median_s']:.1f} s"
+            for key in levels
+        ]
+        table.add_row(kind, str(row["colliding"]), *cells)
+    console.print(table)
+    atomic_write_text(json_out, json.dumps(figures, indent=2))
+    console.print(f"wrote {json_out}")
+
+
+def _metres(value: float | None) -> str:
+    return "never" if value is None else f"{value:.0f} m"
+
+
 @sim_app.command("render")
 def sim_render(
     out: Annotated[Path, typer.Option(help="Video to write (.mp4 or .gif).")],

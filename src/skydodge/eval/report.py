@@ -14,6 +14,7 @@ section)::
     tracking/*.json        skydodge track eval --json        (the stem names the configuration)
     learning/summary.json  skydodge policy compare           (and its figures, learning/*.png)
     safety/*.json          skydodge eval --json              (the records beside it, X.jsonl)
+    sight/*.json           skydodge sim sight --json         (one suite per file)
     bench/*.json           skydodge bench detector|pipeline --json
 """
 
@@ -64,6 +65,7 @@ def write_report(results: Path, out: Path) -> list[Path]:
         "tracking": tracking_section,
         "learning": learning_section,
         "safety": safety_section,
+        "sight": sight_section,
         "bench": bench_section,
     }
     sections = [with_notes(build(results, out), results / name) for name, build in builders.items()]
@@ -388,6 +390,36 @@ def records_path(path: Path, summary: dict) -> Path | None:
         if candidate and Path(candidate).is_file():
             return Path(candidate)
     return None
+
+
+def sight_section(results: Path, out: Path) -> Section:
+    """When the camera first sees each intruder kind, against the NMAC: the bound on vision."""
+    files = sorted((results / "sight").glob("*.json"))
+    title = "What the camera can see"
+    if not files:
+        return missing(
+            title, f"skydodge sim sight --suite mc:1000 --json {results}/sight/mc1000.json"
+        )
+    rows = []
+    for path in files:
+        payload = load_json(path)
+        with reading([path], "a `skydodge sim sight` result"):
+            for kind, figures in payload["by_intruder"].items():
+                levels = [key for key in figures if key.startswith("px_")]
+                cells = [
+                    f"{fmt(level['range_median_m'], 'm')} m · {fmt(level['before_nmac'], 'pct')}"
+                    f" · {fmt(level['lead_median_s'], 'num')} s"
+                    for level in (figures[key] for key in levels)
+                ]
+                rows.append([payload["suite"], kind, str(figures["colliding"]), *cells])
+    header = ["suite", "intruder", "colliding", *(f"O ≥ {key[3:]} px" for key in levels)]
+    intro = (
+        "On the colliding encounters, flown unequipped: the median range at which the "
+        "intruder's exact projected area first reaches each pixel count, the share of encounters "
+        "in which that happens before the NMAC, and the median time left then. No detector sees "
+        "a target that covers no pixel."
+    )
+    return Section(title, f"{intro}\n\n{markdown_rows(header, rows)}", files)
 
 
 def bench_section(results: Path, out: Path) -> Section:

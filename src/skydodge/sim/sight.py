@@ -1,0 +1,77 @@
+"""What the camera can see before a near mid-air collision: the bound a sensor puts on any
+detector.
+
+A detector finds what covers pixels. This module flies a suite's encounters unequipped and
+records, for each colliding one (an NMAC in that flight, as the evaluation counts them), when
+and at what range the intruder's projected area ``O`` (``world.ObstacleState.pixels``, exact,
+before any rendering) first reaches a few pixel counts, and how long that is before the
+ownship enters the NMAC cylinder (500 ft horizontally, 100 ft vertically). An intruder that
+covers less than one pixel until it is inside the cylinder is, until then, at most a faint
+change in one pixel's colour, which no detector that must also reject sensor noise and clutter
+can rely on: that is a requirement on the camera (resolution, field of view), not on the
+detector. Since ``O`` grows as the focal length squared, the range at which a target reaches
+a given pixel count grows linearly with the focal length in pixels.
+
+Figures per intruder kind, for each pixel count ``k`` (JSON keys ``px_K``): ``range_median_m``
+(median range at which ``O`` first reaches ``k``, over the encounters where it does),
+``before_nmac`` (share of the colliding encounters in which that happens before the NMAC) and
+``lead_median_s`` (median time from then to the NMAC, counting 0 where it comes too late).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from skydodge.sim.camera import CameraConfig, PinholeCamera
+from skydodge.sim.encounters import EncounterSuite
+from skydodge.sim.world import EncounterWorld
+
+PIXEL_COUNTS = (1, 4, 10)
+
+
+def sight_lines(
+    suite: EncounterSuite,
+    camera: CameraConfig | None = None,
+    pixel_counts: tuple[int, ...] = PIXEL_COUNTS,
+) -> dict[str, Any]:
+    """The module docstring's figures for the colliding encounters of ``suite``."""
+    camera = camera or CameraConfig()
+    specs = suite.encounters
+    world = EncounterWorld(PinholeCamera(camera))
+    world.reset(specs)
+    count = len(specs)
+    reached_range = np.full((len(pixel_counts), count), np.nan)
+    reached_time = np.full((len(pixel_counts), count), np.nan)
+    nmac_time = np.full(count, np.nan)
+    while not world.finished.all():
+        obstacle = world.obstacle
+        for level, pixels in enumerate(pixel_counts):
+            new = np.isnan(reached_time[level]) & obstacle.visible & (obstacle.pixels >= pixels)
+            reached_range[level, new] = obstacle.range_m[new]
+            reached_time[level, new] = world.time[new]
+        world.step(world.mission_heading, np.zeros(count))
+        entered = np.isnan(nmac_time) & world.nmac
+        nmac_time[entered] = world.time[entered]
+    kinds = np.array([spec.intruder.kind for spec in specs])
+    colliding = np.isfinite(nmac_time)  # as the evaluation counts them: the flight's NMAC
+    by_intruder = {}
+    for kind in sorted(set(kinds[colliding])):
+        rows = colliding & (kinds == kind)
+        figures: dict[str, Any] = {"colliding": int(rows.sum())}
+        for level, pixels in enumerate(pixel_counts):
+            lead = nmac_time[rows] - reached_time[level, rows]
+            in_time = np.isfinite(lead) & (lead > 0)
+            ranges = reached_range[level, rows]
+            figures[f"px_{pixels}"] = {
+                "range_median_m": _median(ranges[np.isfinite(ranges)]),
+                "before_nmac": float(in_time.mean()),
+                "lead_median_s": float(np.median(np.where(in_time, lead, 0.0))),
+            }
+        by_intruder[str(kind)] = figures
+    return {"suite": suite.name, "camera": camera.model_dump(), "by_intruder": by_intruder}
+
+
+def _median(values: np.ndarray) -> float | None:
+    return float(np.median(values)) if len(values) else None
