@@ -9,9 +9,9 @@ Figures (JSON keys):
   the loop as the simulator closes it;
 * ``stage_ms`` — milliseconds per frame in each stage, ``render`` included;
 * ``encounters_per_s_1w`` / ``encounters_per_s_2w`` — encounters per second of the evaluation
-  runner on an ``mc:N`` suite (agent and unequipped reference, the default chunk) with one
-  worker (in this process) and two (a local process pool, its start-up included: what a
-  user waits for).
+  runner on an ``mc:N`` suite (agent and unequipped reference, in batches of the default size
+  or half the suite, whichever is smaller) with one worker (in this process) and two (a local
+  process pool, its start-up included: what a user waits for).
 
 Any agent can be measured (``--agent``); the control-loop figures use encounters of the reserved
 evaluation seed, so every agent sees the same frames.
@@ -67,7 +67,12 @@ def run_pipeline_benchmark(
 ) -> dict:
     """All figures of this benchmark, measured in one run (module docstring)."""
     config = config or EnvConfig()
-    run = RunConfig(agent=agent, env=config)
+    # At most half the suite per batch, so that the two-worker pool has two batches to share
+    # (a 10-encounter suite in one default 100-encounter batch leaves a worker idle); the same
+    # batches for both figures, so that their ratio is the pool's alone.
+    # (JSBSim flies one encounter at a time.)
+    chunk = min(RunConfig.model_fields["chunk"].default, -(-suite_encounters // 2))
+    run = RunConfig(agent=agent, env=config, chunk=1 if config.backend == "jsbsim" else chunk)
     with Progress(transient=True, disable=not progress) as bar:
         task = bar.add_task(f"control loop of {agent.name}", total=3)
         results = control_loop(agent, loop_encounters, config)
