@@ -59,6 +59,25 @@ def test_maps_come_out_at_input_resolution(architecture):
     assert [o.shape for o in network.eval()(torch.zeros(1, 3, 64, 96))] == [(1, 1, 64, 96)]
 
 
+def test_the_cnns_context_path_halves_down_to_a_sixteenth_and_sees_past_the_frame():
+    # As its docstring says: stride-2 stages to 1/16, dilated (not strided) convolutions there.
+    network = build("cnn").eval()
+    x = torch.zeros(1, 3, 64, 96)
+    full = network.full_res(torch.cat([x, network.top_hats(x)], 1))
+    half = network.half_res(full)
+    quarter = network.quarter_res(half)
+    eighth = network.eighth_res(quarter)
+    sixteenth = network.sixteenth_res(eighth)
+    sizes = [f.shape[2:] for f in (full, half, quarter, eighth, sixteenth)]
+    assert sizes == [(64, 96), (32, 48), (16, 24), (8, 12), (4, 6)]
+    # One output pixel's receptive field: the input pixels its gradient reaches.
+    torch.manual_seed(0)
+    image = torch.rand(1, 3, 512, 512, requires_grad=True)
+    network(image)[0][0, 0, 256, 256].backward()
+    columns = torch.nonzero(image.grad.abs().sum((0, 1, 2)))
+    assert columns.max() - columns.min() > 320  # wider than the 320-px camera frame
+
+
 def test_u2netp_has_the_papers_size():
     parameters = sum(p.numel() for p in build("u2netp").parameters())
     assert 1.08e6 < parameters < 1.18e6  # the paper: 1.13 M (4.7 MB)
@@ -181,5 +200,5 @@ def test_training_learns_to_find_the_blob(sky, tmp_path):
     )
     history = train(data, tmp_path / "learn.pt", config, val, progress=False)
     assert history[-1]["train_loss"] < 0.85 * history[0]["train_loss"]
-    # Pd counts blobs confirmed at a peak of 0.98 (perception/obstacle.py): 5 of the 6 targets.
+    # Pd counts blobs confirmed by their peak (perception/obstacle.py): 5 of the 6 targets.
     assert history[-1]["val_maxF"] > 0.85 and history[-1]["val_Pd"] > 0.75

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from skydodge.perception.obstacle import Gate, detection_threshold, extract
+from skydodge.perception.obstacle import CONFIRM_PEAK, Gate, detection_threshold, extract
 from skydodge.perception.tracked import TrackedObserver
 from skydodge.perception.tracker import TrackerConfig
 
@@ -60,7 +60,7 @@ def test_a_blob_is_outlined_at_the_threshold_and_confirmed_by_its_peak():
     saliency = np.zeros(SHAPE, np.float32)
     saliency[10:14, 10:14] = 0.6  # 16 px above the threshold of 0.5 …
     saliency[11, 11] = 0.985  # … confirmed by one pixel: all 16 are the target's
-    saliency[40:44, 40:44] = 0.97  # a strong response that never reaches the confirmation
+    saliency[40:44, 40:44] = CONFIRM_PEAK - 0.02  # strong, but never reaches the confirmation
     (blob,) = extract(saliency, SHAPE).candidates
     assert blob.pixels == 16 and blob.peak == pytest.approx(0.985)
 

@@ -6,13 +6,13 @@
    salient-object literature: a map that lights up a large area (a big target, a bright cloud
    edge) raises its own bar. The floor of 0.5 keeps a faint background response from becoming
    blobs, since a map of empty sky, or of a target a few pixels big, has a mean near zero. A
-   component is kept only if its peak reaches :data:`CONFIRM_PEAK` (0.98): hysteresis, as in
+   component is kept only if its peak reaches :data:`CONFIRM_PEAK` (0.95): hysteresis, as in
    Canny's edge detector — the low threshold draws the blob's outline, so that its pixel count
    is the target's, and the high one decides whether there is a blob at all. The level was
-   chosen on the validation set (seed 11, 300 frames) with the shipped CNN as the one that
-   maximises detections minus false alarms per frame: Pd − FA is 0.555 at 0.98 against −0.05
-   without it, false alarms fall from 0.72 to 0.03 per frame, Pd from 0.66 to 0.59 (0.92 to
-   0.88 for targets of 10 px or more), and the size error is unchanged.
+   chosen on the validation set (seed 11, 300 frames) with the shipped CNN as the one, among
+   0.5, 0.8, 0.9, 0.95, 0.97, 0.98, 0.99 and 0.995, that maximises detections minus false
+   alarms per frame: Pd − FA is 0.670 at 0.95 against 0.590 without it, false alarms fall from
+   0.09 to 0.01 per frame, and Pd stays at 0.68 (0.91 for targets of 10 px or more).
 2. *Candidates* are the 8-connected components above the threshold (OpenCV), each with its
    saliency-weighted centre ``(u, v)`` (DESIGN.md: u right, v down, from the image centre), its
    pixel count ``O``, and its peak and mean saliency. They are ordered strongest first: highest
@@ -57,7 +57,7 @@ import cv2
 import numpy as np
 
 THRESHOLD_FLOOR = 0.5
-CONFIRM_PEAK = 0.98  # a blob's peak saliency must reach this (module doc, step 1)
+CONFIRM_PEAK = 0.95  # a blob's peak saliency must reach this (module doc, step 1)
 
 
 def detection_threshold(saliency: np.ndarray) -> float:

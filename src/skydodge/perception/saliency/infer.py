@@ -32,7 +32,7 @@ if TYPE_CHECKING:
     import torch
 
 FORMAT = "skydodge-saliency/1"
-STRIDE = 32  # = models.STRIDE (kept here so that the ONNX path never imports torch)
+STRIDE = 16  # = models.STRIDE (kept here so that the ONNX path never imports torch)
 Backend = Literal["auto", "onnx", "torch"]
 
 

@@ -17,21 +17,24 @@ the first).
       luminance (5 and 11 px elements, :class:`TopHats`) join the RGB input: the operator of
       infrared small-target detection, which answers exactly where a learned filter has the
       fewest examples (targets of a few pixels), left for the network to weigh against clutter.
-    * **A full-resolution path.** Two stride-1 stages (12 and 16 channels) see every input
+    * **A full-resolution path.** Two stride-1 stages (8 and 16 channels) see every input
       pixel; their features are fed straight to the last decoder stage, so a 1–3 px target's
       contrast reaches the output without ever being subsampled. They are narrow, because at
-      full resolution every channel costs 77 k multiply-adds per output channel at 320×240.
+      full resolution every channel costs 77 k multiply-adds per output channel at 320×240:
+      this path, the last decoder stage and the head are two thirds of the network's cost.
     * **A context path.** Four stride-2 stages (1/2 … 1/16) with dilated convolutions at the
-      two coarsest give a receptive field of ~200 px: enough to tell a small dark blob in open
+      two coarsest give a receptive field of ~350 px: enough to tell a small dark blob in open
       sky (an obstacle) from the same blob inside a forest, a road or a cloud's ragged edge
       (clutter). This is where false alarms are rejected.
-    * **A light U-Net decoder**: each stage upsamples the coarser one, adds the skip of its
-      resolution (addition, not concatenation, to stay cheap) and refines with one 3×3
-      convolution; three side outputs (1/8, 1/4, 1/2) are deeply supervised, which trains the
-      context path directly instead of through the full-resolution bottleneck.
-    * **Cheap where it can be**: depthwise-separable convolutions wherever the channel count
-      is high enough for them to pay, BatchNorm (folded into the convolutions by ONNX Runtime)
-      and ReLU; 91 k parameters, 0.66 GMAC at 320×240.
+    * **A light U-Net decoder**: each stage upsamples the coarser one by 2, adds the skip of
+      its resolution (addition, not concatenation, to stay cheap) and refines with one
+      separable 3×3 convolution; three side outputs (1/8, 1/4, 1/2) are deeply supervised,
+      which trains the context path directly instead of through the full-resolution
+      bottleneck.
+    * **Cheap where it can be**: depthwise-separable convolutions everywhere but the first
+      two full-resolution stages (where the channel counts are too low for them to pay),
+      BatchNorm (folded into the convolutions by ONNX Runtime) and ReLU; 88 k parameters,
+      0.47 GMAC at 320×240.
 
 ``U2NetP`` — the strong learned baseline
     U²-Net's small configuration (Qin et al., "U²-Net: Going Deeper with Nested U-Structure for
@@ -48,7 +51,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-STRIDE = 32  # inputs are padded to multiples of this (U²-NetP pools five times)
+STRIDE = 16  # inputs are padded to multiples of this (SmallTargetNet halves them four times)
 MEAN, STD = 0.45, 0.25  # input normalisation of pixels / 255, the same for every channel
 
 
@@ -90,7 +93,13 @@ class DecoderStage(nn.Module):
 
     def forward(self, coarse: Tensor, skip: Tensor) -> Tensor:
         # Project before upsampling: the 1×1 convolution then runs at the coarse resolution.
-        return self.refine(upsample_to(self.project(coarse), skip) + skip)
+        # A constant factor of 2 (inputs are multiples of STRIDE, so every stage is exactly
+        # half the one above) rather than the skip's size: ONNX Runtime then keeps the resize
+        # in its blocked memory layout, one layout change less per stage on each side.
+        coarse = F.interpolate(
+            self.project(coarse), scale_factor=2.0, mode="bilinear", align_corners=False
+        )
+        return self.refine(coarse + skip)
 
 
 def dilate(x: Tensor, k: int) -> Tensor:
@@ -126,7 +135,7 @@ class TopHats(nn.Module):
 class SmallTargetNet(nn.Module):
     """skydodge's saliency CNN for tiny flying obstacles (module docstring)."""
 
-    widths = (12, 16, 32, 48, 64, 96)  # full res, full res, 1/2, 1/4, 1/8, 1/16
+    widths = (8, 16, 32, 48, 64, 96)  # full res, full res, 1/2, 1/4, 1/8, 1/16
 
     def __init__(self) -> None:
         super().__init__()
@@ -136,16 +145,20 @@ class SmallTargetNet(nn.Module):
         self.half_res = nn.Sequential(ConvBNReLU(w1, w2, stride=2), SeparableConv(w2, w2))
         self.quarter_res = nn.Sequential(ConvBNReLU(w2, w3, stride=2), SeparableConv(w3, w3))
         self.eighth_res = nn.Sequential(
-            SeparableConv(w3, w4, stride=2), SeparableConv(w4, w4), SeparableConv(w4, w4, 2)
+            SeparableConv(w3, w4, stride=2),
+            SeparableConv(w4, w4),
+            SeparableConv(w4, w4, dilation=2),
         )
         self.sixteenth_res = nn.Sequential(
-            SeparableConv(w4, w5, stride=2), SeparableConv(w5, w5, 2), SeparableConv(w5, w5, 4)
+            SeparableConv(w4, w5, stride=2),
+            SeparableConv(w5, w5, dilation=2),
+            SeparableConv(w5, w5, dilation=4),
         )
         self.up_eighth = DecoderStage(w5, w4)
         self.up_quarter = DecoderStage(w4, w3)
         self.up_half = DecoderStage(w3, w2)
         self.up_full = DecoderStage(w2, w1)
-        self.head = nn.Sequential(ConvBNReLU(w1, w1), nn.Conv2d(w1, 1, 1))
+        self.head = nn.Sequential(SeparableConv(w1, w1), nn.Conv2d(w1, 1, 1))
         self.side_heads = nn.ModuleList(nn.Conv2d(w, 1, 1) for w in (w4, w3, w2))
 
     def forward(self, x: Tensor) -> list[Tensor]:
