@@ -46,13 +46,13 @@ def sight_lines(
     reached_time = np.full((len(pixel_counts), count), np.nan)
     nmac_time = np.full(count, np.nan)
     while not world.finished.all():
-        obstacle = world.obstacle
+        flying, obstacle = ~world.finished, world.obstacle  # (an ended encounter flies on, unseen)
         for level, pixels in enumerate(pixel_counts):
             new = np.isnan(reached_time[level]) & obstacle.visible & (obstacle.pixels >= pixels)
-            reached_range[level, new] = obstacle.range_m[new]
-            reached_time[level, new] = world.time[new]
+            reached_range[level, new & flying] = obstacle.range_m[new & flying]
+            reached_time[level, new & flying] = world.time[new & flying]
         world.step(world.mission_heading, np.zeros(count))
-        entered = np.isnan(nmac_time) & world.nmac
+        entered = flying & np.isnan(nmac_time) & world.nmac
         nmac_time[entered] = world.time[entered]
     kinds = np.array([spec.intruder.kind for spec in specs])
     colliding = np.isfinite(nmac_time)  # as the evaluation counts them: the flight's NMAC
