@@ -21,7 +21,7 @@ the first).
       pixel; their features are fed straight to the last decoder stage, so a 1–3 px target's
       contrast reaches the output without ever being subsampled. They are narrow, because at
       full resolution every channel costs 77 k multiply-adds per output channel at 320×240:
-      this path, the last decoder stage and the head are two thirds of the network's cost.
+      this path, the last decoder stage and the head are 40% of the multiply-adds.
     * **A context path.** Four stride-2 stages (1/2 … 1/16) with dilated convolutions at the
       two coarsest give a receptive field of ~350 px: enough to tell a small dark blob in open
       sky (an obstacle) from the same blob inside a forest, a road or a cloud's ragged edge
