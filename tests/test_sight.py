@@ -4,7 +4,7 @@ import pytest
 
 from skydodge.sim.camera import CameraConfig
 from skydodge.sim.encounters import GeneratorConfig, generate_suite
-from skydodge.sim.sight import sight_lines
+from skydodge.sim.sight import sight_lines, table
 
 
 @pytest.fixture(scope="module")
@@ -32,3 +32,12 @@ def test_only_colliding_encounters_are_counted():
     generator = GeneratorConfig(intruders=["bird"], colliding_fraction=0.0)
     safe = generate_suite("safe", 6, seed=4, config=generator)
     assert sight_lines(safe)["by_intruder"] == {}
+
+
+def test_the_table_has_a_column_per_pixel_count_and_says_never_for_a_size_never_reached():
+    seen = {"range_median_m": 321.4, "before_nmac": 0.99, "lead_median_s": 3.456}
+    unseen = {"range_median_m": None, "before_nmac": 0.0, "lead_median_s": 0.0}
+    figures = {"by_intruder": {"bird": {"colliding": 5, "px_10": unseen, "px_4": seen}}}
+    header, rows = table(figures)
+    assert header == ["intruder", "colliding", "O ≥ 4 px", "O ≥ 10 px"]
+    assert rows == [["bird", "5", "321 m · 99.0% · 3.46 s", "never · 0.0% · 0.00 s"]]

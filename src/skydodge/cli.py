@@ -150,27 +150,19 @@ def sim_sight(
     the camera puts on the vision agent (``sim/sight.py``).
     """
     from skydodge.eval.runner import resolve_eval_suite
-    from skydodge.sim.sight import sight_lines
+    from skydodge.sim.sight import sight_lines, table
 
     figures = sight_lines(resolve_eval_suite(suite), env_config(config).camera)
-    table = Table(title=f"what the camera sees before an NMAC, {suite}")
-    levels = [key for key in next(iter(figures["by_intruder"].values()), {}) if key != "colliding"]
-    for column in ["intruder", "colliding", *(f"O ≥ {key[3:]} px" for key in levels)]:
-        table.add_column(column)
-    for kind, row in figures["by_intruder"].items():
-        cells = [
-            f"{_metres(row[key]['range_median_m'])}, before NMAC {row[key]['before_nmac']:.0%}, "
-            f"lead {row[key]['lead_median_s']:.1f} s"
-            for key in levels
-        ]
-        table.add_row(kind, str(row["colliding"]), *cells)
-    console.print(table)
+    header, rows = table(figures)
+    title = f"what the camera sees before an NMAC, {suite} (median range · before it · lead)"
+    shown = Table(title=title)
+    for column in header:
+        shown.add_column(column)
+    for row in rows:
+        shown.add_row(*row)
+    console.print(shown)
     atomic_write_text(json_out, json.dumps(figures, indent=2))
     console.print(f"wrote {json_out}")
-
-
-def _metres(value: float | None) -> str:
-    return "never" if value is None else f"{value:.0f} m"
 
 
 @sim_app.command("render")

@@ -400,19 +400,15 @@ def sight_section(results: Path, out: Path) -> Section:
         return missing(
             title, f"skydodge sim sight --suite mc:1000 --json {results}/sight/mc1000.json"
         )
-    rows = []
+    from skydodge.sim.sight import table
+
+    header, rows = [], []
     for path in files:
         payload = load_json(path)
         with reading([path], "a `skydodge sim sight` result"):
-            for kind, figures in payload["by_intruder"].items():
-                levels = [key for key in figures if key.startswith("px_")]
-                cells = [
-                    f"{fmt(level['range_median_m'], 'm')} m · {fmt(level['before_nmac'], 'pct')}"
-                    f" · {fmt(level['lead_median_s'], 'num')} s"
-                    for level in (figures[key] for key in levels)
-                ]
-                rows.append([payload["suite"], kind, str(figures["colliding"]), *cells])
-    header = ["suite", "intruder", "colliding", *(f"O ≥ {key[3:]} px" for key in levels)]
+            header, kinds = table(payload)
+            rows += [[payload["suite"], *row] for row in kinds]
+    header = ["suite", *header]
     intro = (
         "On the colliding encounters, flown unequipped: the median range at which the "
         "intruder's exact projected area first reaches each pixel count, the share of encounters "

@@ -75,3 +75,26 @@ def sight_lines(
 
 def _median(values: np.ndarray) -> float | None:
     return float(np.median(values)) if len(values) else None
+
+
+def table(figures: dict[str, Any]) -> tuple[list[str], list[list[str]]]:
+    """The header and rows (one per intruder kind) of :func:`sight_lines`' figures, as text:
+    each pixel count's cell is its median range, its share before the NMAC and its lead time
+    (the one layout of the command's table and the report's)."""
+    by_intruder = figures["by_intruder"]
+    levels = sorted(
+        {key for row in by_intruder.values() for key in row if key.startswith("px_")},
+        key=lambda key: int(key[3:]),
+    )
+    header = ["intruder", "colliding", *(f"O ≥ {key[3:]} px" for key in levels)]
+    rows = [
+        [kind, str(row["colliding"]), *(_cell(row[key]) for key in levels)]
+        for kind, row in by_intruder.items()
+    ]
+    return header, rows
+
+
+def _cell(level: dict[str, Any]) -> str:
+    reach = level["range_median_m"]
+    where = "never" if reach is None else f"{reach:.0f} m"
+    return f"{where} · {level['before_nmac']:.1%} · {level['lead_median_s']:.2f} s"

@@ -14,10 +14,10 @@ pixel count ``O`` — from the map alone:
 1. *Blobs.* The map is thresholded at ``max(0.5, min(2·mean, 1))``: twice the mean is the
    adaptive threshold of the SOD literature, and the floor of 0.5 keeps a faint background
    response (a map of empty sky, or of a target a few pixels big, has a mean near zero) from
-   turning into blobs. The 8-connected components above it whose peak reaches 0.95 are the
-   blobs (hysteresis: the low threshold draws a blob, the high one confirms it; the level was
-   chosen on validation data, ``perception/obstacle.py``). Every method is scored by this one
-   rule.
+   turning into blobs. The 8-connected components above it whose peak reaches
+   ``obstacle.CONFIRM_PEAK`` are the blobs (hysteresis: the low threshold draws a blob, the
+   high one confirms it; the level was chosen on validation data, ``perception/obstacle.py``).
+   Every method is scored by this one rule.
 2. *The chosen blob* is the strongest: highest peak, then largest saliency mass. Its centroid
    is saliency-weighted; its ``O`` is its pixel count.
 3. *Pd*: the chosen blob's centroid lies in the ground-truth box grown by 3 px on every side.
