@@ -15,8 +15,10 @@
    0.09 to 0.01 per frame, and Pd stays at 0.68 (0.91 for targets of 10 px or more).
 2. *Candidates* are the 8-connected components above the threshold (OpenCV), each with its
    saliency-weighted centre ``(u, v)`` (DESIGN.md: u right, v down, from the image centre), its
-   pixel count ``O``, and its peak and mean saliency. They are ordered strongest first: highest
-   peak, then largest saliency mass.
+   pixel count, the target size ``O`` it stands for (the count, or through the detector's size
+   calibration, ``saliency/size.py``: a CNN draws a small target larger, and a mid-sized one
+   smaller, than it is), and its peak and mean saliency. They are ordered strongest first:
+   highest peak, then largest saliency mass.
 3. *The obstacle.* With a track, among the candidates inside its gate (``d² ≤ threshold`` of
    the centre, with the innovation covariance of the centre), so that a strong clutter blob
    far from the track cannot steal it, the one nearest to the track's predicted measurement
@@ -52,9 +54,13 @@ flight loop carries on; the caller decides whether a flag is fatal.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
+
+if TYPE_CHECKING:
+    from skydodge.perception.saliency.size import SizeCalibration
 
 THRESHOLD_FLOOR = 0.5
 CONFIRM_PEAK = 0.95  # a blob's peak saliency must reach this (module doc, step 1)
@@ -111,9 +117,10 @@ def label_blobs(saliency: np.ndarray) -> Blobs:
 
 @dataclass(frozen=True)
 class Candidate:
-    """One blob in the method's image coordinates: centre ``(u, v)`` px, ``pixels`` = O;
-    ``cut_u`` (``cut_v``): it touches the left or right (top or bottom) margin (module doc,
-    step 4)."""
+    """One blob in the method's image coordinates: centre ``(u, v)`` px, its pixel count
+    ``pixels`` and the target size ``O`` it measures, ``size`` (None: the count; module doc,
+    step 2); ``cut_u`` (``cut_v``): it touches the left or right (top or bottom) margin (step 4).
+    """
 
     u: float
     v: float
@@ -122,6 +129,7 @@ class Candidate:
     mean: float
     cut_u: bool = False
     cut_v: bool = False
+    size: float | None = None
 
     @property
     def cut(self) -> bool:
@@ -130,7 +138,8 @@ class Candidate:
 
     def measured(self) -> np.ndarray:
         """``(u, v, ln O)`` with NaN for what the blob does not measure (module doc, step 4)."""
-        return np.array([self.u, self.v, np.nan if self.cut else np.log(self.pixels)])
+        size = self.pixels if self.size is None else self.size
+        return np.array([self.u, self.v, np.nan if self.cut else np.log(size)])
 
 
 @dataclass(frozen=True)
@@ -202,10 +211,14 @@ def check_map(saliency: object, shape: tuple[int, int]) -> str | None:
     return None
 
 
-def candidates_of(saliency: np.ndarray) -> list[Candidate]:
-    """The candidate blobs of a valid map (module doc, steps 1–2), strongest first."""
+def candidates_of(
+    saliency: np.ndarray, calibration: SizeCalibration | None = None
+) -> list[Candidate]:
+    """The candidate blobs of a valid map (module doc, steps 1–2), strongest first, their
+    sizes through the detector's ``calibration`` if it has one."""
     blobs = label_blobs(np.clip(saliency, 0.0, 1.0))
     height, width = saliency.shape
+    sizes = blobs.pixels if calibration is None else calibration.target_pixels(blobs.pixels)
     return [
         Candidate(
             float(x - width / 2),
@@ -215,8 +228,9 @@ def candidates_of(saliency: np.ndarray) -> list[Candidate]:
             float(m / n),
             bool(cx),
             bool(cy),
+            float(o),
         )
-        for x, y, n, p, m, cx, cy in zip(
+        for x, y, n, p, m, cx, cy, o in zip(
             blobs.x,
             blobs.y,
             blobs.pixels,
@@ -224,6 +238,7 @@ def candidates_of(saliency: np.ndarray) -> list[Candidate]:
             blobs.mass,
             blobs.cut_x,
             blobs.cut_y,
+            sizes,
             strict=True,
         )
     ]
@@ -261,10 +276,16 @@ def select(candidates: list[Candidate], gate: Gate | None) -> Extraction:
     return Extraction(candidates, chosen)
 
 
-def extract(saliency: object, shape: tuple[int, int], gate: Gate | None = None) -> Extraction:
-    """Candidates and the obstacle of one map of the given ``(height, width)``; a map that cannot
-    be used is flagged, not raised (module doc)."""
+def extract(
+    saliency: object,
+    shape: tuple[int, int],
+    gate: Gate | None = None,
+    calibration: SizeCalibration | None = None,
+) -> Extraction:
+    """Candidates and the obstacle of one map of the given ``(height, width)``, blob sizes
+    through the detector's size ``calibration`` if any; a map that cannot be used is flagged,
+    not raised (module doc)."""
     problem = check_map(saliency, shape)
     if problem is not None:
         return Extraction([], None, problem)
-    return select(candidates_of(saliency), gate)
+    return select(candidates_of(saliency, calibration), gate)

@@ -11,10 +11,14 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from skydodge.perception import PerceptionError
+
+if TYPE_CHECKING:
+    from skydodge.perception.saliency.size import SizeCalibration
 
 CLASSICAL = ("sr", "fg", "ft", "tophat")
 LEARNED = ("cnn", "u2netp")
@@ -30,6 +34,8 @@ class SaliencyMethod(ABC):
     """
 
     name: str
+    # What its blob sizes mean (``size.py``); None: a blob's pixel count is the target's.
+    size_calibration: SizeCalibration | None = None
 
     @abstractmethod
     def predict(self, image: np.ndarray) -> np.ndarray:

@@ -236,6 +236,50 @@ def detector_train(
     console.print(f"wrote {out} after {len(history)} epochs (log {out}.csv)")
 
 
+@detector_app.command("calibrate")
+def detector_calibrate(
+    data: Annotated[Path, typer.Option(help="The detector's training dataset (never a test set).")],
+    method: Annotated[str, typer.Option(help="cnn or u2netp.")] = "cnn",
+    weights: Annotated[
+        Path | None, typer.Option(help="Weights (.pt) to calibrate; default: the shipped ones.")
+    ] = None,
+    limit: Annotated[int | None, typer.Option(min=1, help="Only the first N frames.")] = None,
+) -> None:
+    """Fit what a learned detector's blob sizes mean (``saliency/size.py``) and write it
+    beside its weights (NAME.size.json), where every use of the detector finds it."""
+    import numpy as np
+
+    from skydodge.perception.saliency import LEARNED
+    from skydodge.perception.saliency.data import SaliencyDataset
+    from skydodge.perception.saliency.infer import LearnedSaliency, sha256
+    from skydodge.perception.saliency.size import (
+        calibration_path,
+        fit_size_calibration,
+        size_pairs,
+    )
+    from skydodge.shipped import shipped
+
+    if method not in LEARNED:
+        raise PerceptionError(f"only learned detectors ({', '.join(LEARNED)}) are calibrated")
+    weights = weights or shipped(f"detector_{method}.pt")
+    if weights.suffix != ".pt" or not weights.is_file():
+        raise PerceptionError(f"--weights must be an existing .pt file, got {weights}")
+    dataset = SaliencyDataset(data)
+    frames = range(min(limit or len(dataset), len(dataset)))
+    detector = LearnedSaliency(method, weights, calibrated=False)
+    samples = (dataset[i] for i in track(frames, description="measuring sizes", transient=True))
+    blobs, targets = size_pairs(detector, samples)
+    calibration = fit_size_calibration(blobs, targets, sha256(weights))
+    out = calibration_path(weights)
+    calibration.save(out)
+    table = Table("blob pixels", "target pixels", title=f"{method}: size calibration")
+    knots = zip(calibration.blob_log_pixels, calibration.target_log_pixels, strict=True)
+    for blob, target in knots:
+        table.add_row(f"{np.exp(blob):.1f}", f"{np.exp(target):.1f}")
+    console.print(table)
+    console.print(f"wrote {out} ({calibration.pairs} detected targets of {len(frames)} frames)")
+
+
 @detector_app.command("export")
 def detector_export(
     weights: Annotated[Path, typer.Option(help="Weights file (.pt) to export.")],

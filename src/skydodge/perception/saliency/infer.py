@@ -132,10 +132,19 @@ class LearnedSaliency(SaliencyMethod):
     ``weights`` is a ``.pt`` (PyTorch) or ``.onnx`` file. ``backend="auto"`` runs PyTorch on a
     CUDA GPU when there is one and ONNX Runtime otherwise (a ``.pt`` is exported in memory;
     a ``.onnx`` beside it is used when it is current). Images of any size are padded by
-    reflection to multiples of :data:`STRIDE` and the map cropped back.
+    reflection to multiples of :data:`STRIDE` and the map cropped back. Its size calibration
+    (``size.py``) is the one beside the weights, if any; ``calibrated=False`` ignores it (to fit
+    a new one).
     """
 
-    def __init__(self, name: str, weights: Path, backend: Backend = "auto", threads: int = 0):
+    def __init__(
+        self,
+        name: str,
+        weights: Path,
+        backend: Backend = "auto",
+        threads: int = 0,
+        calibrated: bool = True,
+    ):
         self.name = name
         weights = Path(weights)
         if backend == "auto":
@@ -150,6 +159,10 @@ class LearnedSaliency(SaliencyMethod):
             self._network = load_network(weights)[0].to(self._device)
         else:
             self._session = _onnx_session(weights, threads)
+        if calibrated:
+            from skydodge.perception.saliency.size import calibration_for
+
+            self.size_calibration = calibration_for(weights)
 
     def predict(self, image: np.ndarray) -> np.ndarray:
         return self.predict_batch([image])[0]
