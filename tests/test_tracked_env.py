@@ -118,6 +118,8 @@ def test_track_cli_writes_the_figures_and_a_video(tmp_path):
     keys += ("ttc_rel_err_median", "false_tracks_per_min")
     figures = json.loads(out.read_text())
     assert set(keys) <= figures.keys() and figures["frames"] == 51
+    assert list(figures["by_kind"]) == ["fixed_wing"]  # the figures again, per intruder kind
+    assert figures["by_kind"]["fixed_wing"]["track_held"] == figures["track_held"]
     video = tmp_path / "track.mp4"
     args = ["track", "run", "--suite", str(suite), "--method", "truth-noise", "--out", str(video)]
     assert runner.invoke(app, args).exit_code == 0 and video.stat().st_size > 0

@@ -191,8 +191,25 @@ def test_time_to_collision_of_a_target_on_the_axis():
         tracker.update(np.column_stack([np.zeros((2, 2)), np.log(pixels[:, k])]))
     ttc = tracker.time_to_collision()
     assert ttc.tau[0] == pytest.approx(range_m[0, 49] / 10.0, rel=1e-2)
-    assert ttc.closing[0] and not ttc.receding[0] and 0 < ttc.tau_std[0] < 1.0
+    assert ttc.closing[0] and not ttc.receding[0] and 0 < ttc.tau_std[0] < 0.3 * ttc.tau[0]
     assert ttc.tau[1] == np.inf and ttc.receding[1] and not ttc.closing[1]
+
+
+def test_tau_is_estimated_before_the_approach_is_significant():
+    """With the default (distrustful) size noise, a target closing from 10 s out has a τ within
+    10% after 3 s of track, a second before the approach stands out of the noise (tracker.py,
+    Time to collision): the estimate and the flag answer different questions."""
+    tracker = Tracker(TrackerConfig(), DT)
+    range_m = 100.0 - 10.0 * np.arange(45) * DT
+    flags = []
+    for k, pixels in enumerate((FOCAL * 2.0 / range_m) ** 2):
+        tracker.predict()
+        tracker.update(np.array([[0.0, 0.0, np.log(pixels)]]))
+        ttc = tracker.time_to_collision()
+        flags.append(bool(ttc.closing[0]))
+        if k == 29:
+            assert ttc.tau[0] == pytest.approx(range_m[k] / 10.0, rel=0.1)
+    assert not any(flags[:30]) and flags[-1]
 
 
 def test_predictions_follow_the_straight_relative_flight_of_the_model():

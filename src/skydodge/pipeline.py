@@ -228,6 +228,7 @@ class CameraObserver:
             config.dt,
             num=len(seeds),
             hfov=camera.hfov,
+            size_calibration=self.detector.size_calibration,
         )
         self._seconds = {"detector": 0.0, "tracker": 0.0}
 

@@ -30,13 +30,15 @@ ConfigOption = Annotated[Path | None, typer.Option("--config", help="TOML [EnvCo
 
 
 def saliency_source(method: str, weights: Path | None, seed: int):
-    """The saliency source called ``method`` (module docstring)."""
+    """The saliency source called ``method`` (module docstring), and what its blob sizes mean
+    (the detector's size calibration; None for the truth-noise source and uncalibrated ones)."""
     from skydodge.perception.saliency import make_method
     from skydodge.perception.track_eval import TruthNoiseSaliency, detector_source
 
     if method == TRUTH_NOISE:
-        return TruthNoiseSaliency(seed=seed)
-    return detector_source(make_method(method, weights))
+        return TruthNoiseSaliency(seed=seed), None
+    detector = make_method(method, weights)
+    return detector_source(detector), detector.size_calibration
 
 
 @track_app.command("run")
@@ -59,8 +61,8 @@ def track_run(
 
     spec = resolve_suite(suite)[index]
     settings = env_config(config)
-    source = saliency_source(method, weights, seed)
-    observer = make_observer(settings, TrackerConfig())
+    source, size_calibration = saliency_source(method, weights, seed)
+    observer = make_observer(settings, TrackerConfig(), size_calibration)
     frames, path = [], []
     for frame in fly_rendered(spec, settings, seed):
         saliency = source(frame.image, frame.truth)
@@ -83,18 +85,43 @@ def track_eval(
     config: ConfigOption = None,
 ) -> None:
     """Track every encounter of a suite (flown unequipped) and write the tracking figures."""
-    from skydodge.cli import env_config, print_summary
+    from skydodge.cli import env_config
     from skydodge.perception.track_eval import evaluate_tracking
     from skydodge.sim.encounters import resolve_suite
 
     encounters = resolve_suite(suite)
-    source = saliency_source(method, weights, seed)
+    source, size_calibration = saliency_source(method, weights, seed)
     results = {"method": method} | evaluate_tracking(
-        encounters, source, env_config(config), None, count, drop_fraction, seed, progress=True
+        encounters,
+        source,
+        env_config(config),
+        None,
+        count,
+        drop_fraction,
+        seed,
+        progress=True,
+        size_calibration=size_calibration,
     )
     atomic_write_text(json_out, json.dumps(results, indent=2))
-    print_summary(results, f"skydodge track eval — {encounters.name}, {method}")
+    print_tracking(results, f"skydodge track eval — {encounters.name}, {method}")
     console.print(f"wrote {json_out}")
+
+
+def print_tracking(results: dict, title: str) -> None:
+    """The figures of every intruder kind beside the overall ones, a row per figure."""
+    from rich.table import Table
+
+    by_kind = results.get("by_kind", {})
+    table = Table("", "all", *by_kind, title=title)
+    columns = [results, *by_kind.values()]
+    for key, value in results.items():
+        if not isinstance(value, dict | str):
+            table.add_row(key, *(_cell(column.get(key)) for column in columns))
+    console.print(table)
+
+
+def _cell(value: float | int | None) -> str:
+    return "-" if value is None else f"{value:.3f}" if isinstance(value, float) else str(value)
 
 
 def draw_tracking(frame, saliency: np.ndarray, observer, path: list) -> np.ndarray:
@@ -137,7 +164,7 @@ def draw_tracking(frame, saliency: np.ndarray, observer, path: list) -> np.ndarr
         cv2.polylines(canvas, [points.astype(np.int32)], False, TRACK, 1, cv2.LINE_AA)
         ttc = tracker.time_to_collision()
         state = "closing" if ttc.closing[0] else "receding" if ttc.receding[0] else "steady"
-        tau = f"{ttc.tau[0]:.1f} +- {ttc.tau_std[0]:.1f} s" if ttc.closing[0] else "-"
+        tau = f"{ttc.tau[0]:.1f} +- {ttc.tau_std[0]:.1f} s" if np.isfinite(ttc.tau[0]) else "-"
         coast = f"   coasting {tracker.misses[0]}" if tracker.misses[0] else ""
         lines.append(f"track {tracker.track_id[0]}  tau {tau}  {state}{coast}")
         true_tau = f"{frame.ttc_true_s:.1f} s" if np.isfinite(frame.ttc_true_s) else "-"

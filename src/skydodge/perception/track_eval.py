@@ -22,10 +22,17 @@ sees every frame, and one from which ``drop_fraction`` of the frames are taken a
     ``pred_rmse_px`` of the observer that lost ``drop_fraction`` of its frames.
 ``ttc_rel_err_median``
     median ``|τ − τ_true| / τ_true`` over the held frames with a closing true
-    ``τ_true = range / −range rate`` under 10 s (a τ that is not closing counts as infinite;
-    an infinite median is written as null, ``ttc_not_closing_share`` says how often).
+    ``τ_true = range / −range rate`` under 10 s: the tracker's estimate τ, infinite where it
+    sees no approach (an infinite median is written as null). ``ttc_not_closing_share`` is
+    the share of those frames in which the track is not yet flagged closing (``tracker.py``:
+    the approach is not significant).
 ``false_tracks_per_min``
     tracks confirmed away from the target (or while none is in view), per minute flown.
+``by_kind``
+    the same figures for each intruder kind. A bird or a small drone first covers a pixel at
+    about 60 m (``skydodge sim sight``), a second or two before the closest approach, so its
+    track is young and its size is counted in a few whole pixels while it sweeps across the
+    image fastest; an aircraft is seen from 500 m. The overall figures mix the two.
 
 :class:`TruthNoiseSaliency` is a benchmark and test aid, *not a detector*: it makes saliency
 maps from the renderer's exact coverage plus pixel noise, random clutter spots and random
@@ -49,6 +56,7 @@ from skydodge.envs.avoid import AvoidTask, EnvConfig
 from skydodge.geometry import wrap_angle
 from skydodge.perception.saliency import SaliencyMethod
 from skydodge.perception.saliency.metrics import GROW_PX
+from skydodge.perception.saliency.size import SizeCalibration
 from skydodge.perception.tracked import TrackedObserver
 from skydodge.perception.tracker import TrackerConfig
 from skydodge.sim.encounters import EncounterSuite
@@ -154,7 +162,10 @@ def fly_rendered(
         done = bool(terminated[0] or truncated[0])
 
 
-def make_observer(config: EnvConfig, tracker: TrackerConfig) -> TrackedObserver:
+def make_observer(
+    config: EnvConfig, tracker: TrackerConfig, size_calibration: SizeCalibration | None = None
+) -> TrackedObserver:
+    """The observer of one flight, blob sizes through the detector's ``size_calibration``."""
     camera = config.camera
     return TrackedObserver(
         (camera.width, camera.height),
@@ -162,6 +173,7 @@ def make_observer(config: EnvConfig, tracker: TrackerConfig) -> TrackedObserver:
         config.dt,
         tracker,
         hfov=camera.hfov,
+        size_calibration=size_calibration,
     )
 
 
@@ -182,18 +194,21 @@ class _Record:
     held: list[bool]
     predicted: list[np.ndarray]
     tau: list[float]
+    closing: list[bool]
     false_tracks: int = 0
 
     @classmethod
     def empty(cls) -> _Record:
-        return cls([], [], [])
+        return cls([], [], [], [])
 
     def add(self, observer: TrackedObserver, truth: GroundTruth, confirmed_ids: set) -> None:
         tracker = observer.tracker
         held = bool(tracker.confirmed[0]) and on_target(tracker.image_state()[0][0, :2], truth)
         self.held.append(held)
         self.predicted.append(observer.trajectory(HORIZON_S)[0, -1])
-        self.tau.append(float(tracker.time_to_collision().tau[0]))
+        ttc = tracker.time_to_collision()
+        self.tau.append(float(ttc.tau[0]))
+        self.closing.append(bool(ttc.closing[0]))
         track_id = int(tracker.track_id[0])
         if tracker.confirmed[0] and track_id not in confirmed_ids:
             confirmed_ids.add(track_id)
@@ -201,22 +216,38 @@ class _Record:
 
 
 class TrackingEvaluation:
-    """Accumulates encounters; :meth:`results` gives the figures of the module docstring."""
+    """Accumulates encounters; :meth:`results` gives the figures of the module docstring,
+    overall and (:attr:`by_kind`) for each intruder kind."""
 
-    def __init__(self, config: EnvConfig, tracker: TrackerConfig, drop_fraction: float) -> None:
+    def __init__(
+        self,
+        config: EnvConfig,
+        tracker: TrackerConfig,
+        drop_fraction: float,
+        size_calibration: SizeCalibration | None = None,
+    ) -> None:
         self.config, self.tracker, self.drop_fraction = config, tracker, drop_fraction
+        self.size_calibration = size_calibration
         self.steps = round(HORIZON_S * config.frame_rate_hz)
+        self.by_kind: dict[str, TrackingEvaluation] = {}
+        self.encounters = 0
         self.frames = 0
         self.held: list[bool] = []  # frames with the target ≥ MIN_PIXELS
         self.cut = 0  # held frames left out of the prediction errors: the target cut later
         self.errors: dict[str, list[float]] = {"track": [], "hold": [], "drop": []}
         self.ttc_errors: list[float] = []
+        self.ttc_closing: list[bool] = []
         self.false_tracks = 0
 
-    def add(self, frames: Iterator[Frame], source: SaliencySource, drop_seed: int) -> None:
-        """Track one flight's frames through ``source`` and record them."""
+    def add(
+        self, frames: Iterator[Frame], source: SaliencySource, drop_seed: int, kind: str
+    ) -> None:
+        """Track one flight's frames (of an intruder of ``kind``) through ``source`` and record
+        them."""
         drops = np.random.default_rng(drop_seed)
-        full, lossy = (make_observer(self.config, self.tracker) for _ in range(2))
+        full, lossy = (
+            make_observer(self.config, self.tracker, self.size_calibration) for _ in range(2)
+        )
         records = {"track": _Record.empty(), "drop": _Record.empty()}
         ids: dict[str, set] = {"track": set(), "drop": set()}
         truths, hold, ttc_true, last = [], [], [], np.full(2, np.nan)
@@ -239,6 +270,9 @@ class TrackingEvaluation:
             truths.append((frame.truth.pixels, frame.truth.centre_uv.copy(), whole))
             ttc_true.append(frame.ttc_true_s)
         self._score(records, truths, hold, ttc_true)
+        if kind not in self.by_kind:
+            self.by_kind[kind] = TrackingEvaluation(self.config, self.tracker, self.drop_fraction)
+        self.by_kind[kind]._score(records, truths, hold, ttc_true)
 
     def _score(self, records, truths, hold, ttc_true) -> None:
         pixels = np.array([p for p, _, _ in truths])
@@ -246,6 +280,7 @@ class TrackingEvaluation:
         whole = np.array([w for _, _, w in truths])
         track = records["track"]
         held = np.array(track.held)
+        self.encounters += 1
         self.frames += len(pixels)
         self.held += list(held[pixels >= MIN_PIXELS])
         self.false_tracks += track.false_tracks
@@ -265,15 +300,18 @@ class TrackingEvaluation:
         ttc_true = np.array(ttc_true)
         closing = held & (ttc_true < TTC_MAX_S)
         self.ttc_errors += list(np.abs(np.array(track.tau)[closing] / ttc_true[closing] - 1))
+        self.ttc_closing += list(np.array(track.closing)[closing])
 
-    def results(self) -> dict[str, float | int | None]:
+    def results(self) -> dict:
         def rmse(name: str) -> float | None:
             return float(np.sqrt(np.mean(self.errors[name]))) if self.errors[name] else None
 
         track, hold = rmse("track"), rmse("hold")
         minutes = self.frames * self.config.dt / 60
         median_ttc = float(np.median(self.ttc_errors)) if self.ttc_errors else None
+        by_kind = {kind: self.by_kind[kind].results() for kind in sorted(self.by_kind)}
         return {
+            "encounters": self.encounters,
             "track_held": float(np.mean(self.held)) if self.held else None,
             "pred_rmse_px": track,
             "pred_rmse_hold_px": hold,
@@ -283,8 +321,8 @@ class TrackingEvaluation:
             "ttc_rel_err_median": median_ttc
             if median_ttc is not None and median_ttc < np.inf
             else None,
-            "ttc_not_closing_share": float(np.mean(np.isinf(self.ttc_errors)))
-            if self.ttc_errors
+            "ttc_not_closing_share": 1.0 - float(np.mean(self.ttc_closing))
+            if self.ttc_closing
             else None,
             "false_tracks_per_min": self.false_tracks / minutes if minutes else None,
             "frames": self.frames,
@@ -294,7 +332,7 @@ class TrackingEvaluation:
             "ttc_frames": len(self.ttc_errors),
             "false_tracks": self.false_tracks,
             "drop_fraction": self.drop_fraction,
-        }
+        } | ({"by_kind": by_kind} if by_kind else {})
 
 
 def evaluate_tracking(
@@ -306,14 +344,17 @@ def evaluate_tracking(
     drop_fraction: float = 0.3,
     seed: int = 0,
     progress: bool = False,
+    size_calibration: SizeCalibration | None = None,
 ) -> dict:
     """The tracking figures (module docstring) over the first ``count`` encounters of ``suite``
-    (all by default); ``seed`` seeds the renderer's noise and the frame drops."""
+    (all by default); ``seed`` seeds the renderer's noise and the frame drops;
+    ``size_calibration`` is the detector's (``saliency/size.py``)."""
     config, tracker = config or EnvConfig(), tracker or TrackerConfig()
-    evaluation = TrackingEvaluation(config, tracker, drop_fraction)
+    evaluation = TrackingEvaluation(config, tracker, drop_fraction, size_calibration)
     specs = suite.encounters[:count]
     for index, spec in track(
         list(enumerate(specs)), "tracking", disable=not progress, transient=True
     ):
-        evaluation.add(fly_rendered(spec, config, seed + index), source, seed + index)
-    return {"suite": suite.name, "encounters": len(specs)} | evaluation.results()
+        frames = fly_rendered(spec, config, seed + index)
+        evaluation.add(frames, source, seed + index, spec.intruder.kind.value)
+    return {"suite": suite.name} | evaluation.results()

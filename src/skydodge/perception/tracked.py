@@ -22,7 +22,7 @@ keep the real intruder, small and faint at first, from ever being tracked. So a 
 the *challenger*, follows the strongest of the other blobs, and takes over the obstacle's track
 when it is confirmed and closing while the obstacle's track is not confirmed, or is closing at
 less than ``1/switch_ratio`` its rate (``TrackerConfig.switch_ratio``: τ below that share of the
-track's τ; a track that is not closing has τ = ∞). Looming is the cue: an intruder on a
+track's τ; a track not flagged closing counts as τ = ∞). Looming is the cue: an intruder on a
 collision course grows in the image as ``1/τ`` (τ of a few to a few tens of seconds), a patch of
 ground ahead grows as the ownship's ground speed over its range (τ of a minute and more). The
 two swap whole tracks, identity included.
@@ -45,6 +45,7 @@ from skydodge.envs.avoid import RATE_LIMIT, STATE_FEATURES, AvoidVisionEnv, EnvC
 from skydodge.geometry import body_to_world, focal_length_px, wrap_angle
 from skydodge.perception.obstacle import Extraction, extract, select
 from skydodge.perception.saliency import SaliencyMethod, make_method
+from skydodge.perception.saliency.size import SizeCalibration
 from skydodge.perception.tracker import Tracker, TrackerConfig, camera_rotation, measurement
 from skydodge.sim.camera import CameraConfig
 
@@ -68,10 +69,16 @@ class TrackedObserver:
         detector: SaliencyMethod | None = None,
         num: int = 1,
         hfov: float | None = None,
+        size_calibration: SizeCalibration | None = None,
     ) -> None:
+        """``size_calibration``: what the detector's blob sizes mean (``saliency/size.py``); by
+        default the ``detector``'s own."""
         self.width, self.height = camera_size
         self.max_bank = max_bank
         self.detector = detector
+        if size_calibration is None and detector is not None:
+            size_calibration = detector.size_calibration
+        self.size_calibration = size_calibration
         focal_px = focal_length_px(self.width, CameraConfig().hfov if hfov is None else hfov)
         ids = itertools.count()
         self.tracker = Tracker(config or TrackerConfig(), dt, num, focal_px, ids)
@@ -131,7 +138,7 @@ class TrackedObserver:
         self.extractions = [
             Extraction([], None, "frame lost")
             if saliency is None
-            else extract(saliency, shape, self.tracker.gate(row))
+            else extract(saliency, shape, self.tracker.gate(row), self.size_calibration)
             for row, saliency in enumerate(maps)
         ]
         rivals = [
@@ -146,7 +153,8 @@ class TrackedObserver:
     def _promote(self) -> None:
         """Hand the obstacle's track to the challenger where it looms faster (module doc)."""
         track, rival = self.tracker.time_to_collision(), self.challenger.time_to_collision()
-        faster = rival.tau < self.tracker.config.switch_ratio * track.tau
+        track_tau = np.where(track.closing, track.tau, np.inf)  # not surely closing: no contest
+        faster = rival.tau < self.tracker.config.switch_ratio * track_tau
         wins = self.challenger.confirmed & rival.closing & (~self.tracker.confirmed | faster)
         if wins.any():
             self.tracker.exchange(self.challenger, wins)
@@ -202,7 +210,8 @@ def _update(tracker: Tracker, extractions: list[Extraction]) -> None:
 
 class TrackedObservationEnv(gym.Wrapper):
     """``AvoidVision-v0`` observed through detector + tracker: the ``Avoid-v0`` observation
-    (module doc); ``info`` adds the track's ``ttc_s``, ``ttc_std_s`` and ``tracked``."""
+    (module doc); ``info`` adds the track's ``ttc_s``, ``ttc_std_s``, ``ttc_closing`` (the
+    approach is significant, ``tracker.py``) and ``tracked``."""
 
     def __init__(
         self,
@@ -245,6 +254,7 @@ class TrackedObservationEnv(gym.Wrapper):
             "tracked": bool(self.observer.in_view[0]),
             "ttc_s": float(ttc.tau[0]),
             "ttc_std_s": float(ttc.tau_std[0]),
+            "ttc_closing": bool(ttc.closing[0]),
         }
         return observation, info
 

@@ -47,13 +47,18 @@ Measurement
     target's size: a blob's centre is good to a fraction of a pixel when it is small, and
     wanders with the segmentation of its outline when it is large, by an amount that grows
     with its linear size: ``σ_uv² = σ₀² + k²·O``; its pixel count is wrong by about its
-    boundary pixels, whose share falls as ``1/√O``: ``σ_s² = s₀² + c_b²/O``. The floor ``s₀``
-    is large (0.6: the area good to a factor of about 1.8) because what the detector counts is
-    not the geometric ``O``: a target's area changes several-fold with its aspect as it sweeps
-    past, and the share of it above the threshold grows with its size, so the count grows
-    faster than ``1/x²`` near the closest approach. Trusted more, it reads as a faster approach
-    (a short τ) and bends the predicted path early: on 20 ``validation`` encounters (truth-noise
-    source) the 0.5-s prediction RMSE is 8.0 px with ``s₀ = 0.08``, 5.7 with 0.4, 4.9 with 0.6.
+    boundary pixels, whose share falls as ``1/√O``: ``σ_s² = s₀² + c_b²/O``. ``O`` is the
+    size the blob stands for, through the detector's size calibration when it has one
+    (``saliency/size.py``). The floor ``s₀`` is large (0.45: the area good to a factor of about
+    1.6) because what the detector counts is not the geometric ``O``: a target's area changes
+    several-fold with its aspect as it sweeps past, and the share of it above the threshold
+    grows with its size, so the count grows faster than ``1/x²`` near the closest approach.
+    Trusted more, it reads as a faster approach (a short τ) and bends the predicted path early;
+    trusted less, τ comes late. On the first 40 ``validation`` encounters (truth-noise source,
+    ``accel_size_s2`` 0.3, scored as ``track_eval.py`` does) the 0.5-s prediction RMSE is 4.7,
+    4.2, 4.1 and 4.1 px with ``s₀`` = 0.3, 0.45, 0.6 and 0.8, and τ's median error 0.19, 0.20,
+    0.21 and 0.22; with the shipped CNN and its calibration, 0.45 gives 5.6 px and 0.30 (the
+    previous setting, ``s₀`` 0.6 and ``accel_size_s2`` 0.1: 6.2 px and 0.32).
 
     A blob cut by the image's margin is a *partial* measurement (``obstacle.py``, step 4): its
     ``ln O`` is NaN in ``z`` and the update uses ``(u, v)`` alone (the exact marginal: their
@@ -79,8 +84,15 @@ Track life
 Time to collision
     Range over closing speed, the evaluation's definition: with ``p = (c, a/f, b/f)`` (the
     relative position up to scale), ``τ = −|p|² / (p·ṗ)``, scale-free. ``ρ = p·ṗ/|p|²`` is the
-    relative range rate; *closing* when ``−ρ`` exceeds ``ttc_sigmas`` of its standard deviation
-    (first order), *receding* when ``ρ`` does; τ is infinite unless closing.
+    relative range rate. τ is the filter's estimate, ``−1/ρ``, whenever ``ρ < 0`` (infinite
+    when the range is not shrinking), with its first-order standard deviation; whether the
+    approach is *significant* is a separate flag: *closing* when ``−ρ`` exceeds ``ttc_sigmas``
+    of its standard deviation, *receding* when ``ρ`` does. The two answer different questions:
+    how soon (τ ± σ), and how sure that it is coming at all (the flag). A young track of a
+    one-pixel target has a good τ long before the flag is raised, since its size is counted in
+    whole pixels and its growth takes seconds to stand out of the counting; folding the flag
+    into τ (this module's earlier version: τ infinite unless closing) threw that estimate away
+    on a third of the frames with a true τ under 10 s.
 """
 
 from __future__ import annotations
@@ -106,12 +118,12 @@ class TrackerConfig(StrictModel):
 
     accel_sizes_s2: float = Field(0.3, ge=0, description="σ of relative acceleration, sizes/s²")
     accel_uv_px_s2: float = Field(3.0, ge=0, description="σ of image acceleration, px/s²")
-    accel_size_s2: float = Field(0.1, ge=0, description="σ of ln O's acceleration, 1/s²")
+    accel_size_s2: float = Field(0.3, ge=0, description="σ of ln O's acceleration, 1/s²")
     centroid_noise_px: float = Field(0.4, gt=0, description="σ₀ of the centre, px")
     centroid_noise_per_sqrt_px: float = Field(
         0.08, ge=0, description="k: the centre's noise grows as k·√O"
     )
-    size_noise: float = Field(0.6, gt=0, description="s₀ of ln O (module docstring)")
+    size_noise: float = Field(0.45, gt=0, description="s₀ of ln O (module docstring)")
     size_noise_boundary: float = Field(0.5, ge=0, description="c_b: ln O's noise grows as c_b/√O")
     initial_speed_px_s: float = Field(40.0, gt=0, description="σ of u̇, v̇ at initiation")
     initial_size_rate_s: float = Field(0.5, gt=0, description="σ of d ln O/dt at initiation, 1/s")
@@ -224,7 +236,8 @@ def rotation_in_state(rotation: np.ndarray, focal_px: float) -> np.ndarray:
 
 @dataclass(frozen=True)
 class TimeToCollision:
-    """τ (s, inf unless closing), its standard deviation, and the closing/receding flags (N,)."""
+    """τ (s; inf where the range is not shrinking), its standard deviation, and the flags (N,)
+    that say whether the approach, or the retreat, is significant (module docstring)."""
 
     tau: np.ndarray
     tau_std: np.ndarray
@@ -430,11 +443,12 @@ class Tracker:
         # ∂ρ/∂p = (ṗ − 2ρp)/|p|², ∂ρ/∂ṗ = p/|p|², through T to the state
         grad = np.hstack([(dp - 2 * rate[:, None] * p) @ T, p @ T]) / norm2[:, None]
         std = np.sqrt(np.einsum("ni,nij,nj->n", grad, self.P, grad))
+        approaching = rate < 0.0
+        safe = np.where(approaching, -rate, 1.0)
+        tau = np.where(approaching, 1.0 / safe, np.inf)
+        tau_std = np.where(approaching, std / safe**2, np.inf)
         closing = -rate > self.config.ttc_sigmas * std
         receding = rate > self.config.ttc_sigmas * std
-        safe = np.where(closing, -rate, 1.0)
-        tau = np.where(closing, 1.0 / safe, np.inf)
-        tau_std = np.where(closing, std / safe**2, np.inf)
         return TimeToCollision(tau, tau_std, closing, receding)
 
 
