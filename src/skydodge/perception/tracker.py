@@ -49,16 +49,18 @@ Measurement
     with its linear size: ``σ_uv² = σ₀² + k²·O``; its pixel count is wrong by about its
     boundary pixels, whose share falls as ``1/√O``: ``σ_s² = s₀² + c_b²/O``. ``O`` is the
     size the blob stands for, through the detector's size calibration when it has one
-    (``saliency/size.py``). The floor ``s₀`` is large (0.45: the area good to a factor of about
-    1.6) because what the detector counts is not the geometric ``O``: a target's area changes
+    (``saliency/size.py``). The floor ``s₀`` is large (0.6: the area good to a factor of about
+    1.8) because what the detector counts is not the geometric ``O``: a target's area changes
     several-fold with its aspect as it sweeps past, and the share of it above the threshold
     grows with its size, so the count grows faster than ``1/x²`` near the closest approach.
     Trusted more, it reads as a faster approach (a short τ) and bends the predicted path early;
-    trusted less, τ comes late. On the first 40 ``validation`` encounters (truth-noise source,
-    ``accel_size_s2`` 0.3, scored as ``track_eval.py`` does) the 0.5-s prediction RMSE is 4.7,
-    4.2, 4.1 and 4.1 px with ``s₀`` = 0.3, 0.45, 0.6 and 0.8, and τ's median error 0.19, 0.20,
-    0.21 and 0.22; with the shipped CNN and its calibration, 0.45 gives 5.6 px and 0.30 (the
-    previous setting, ``s₀`` 0.6 and ``accel_size_s2`` 0.1: 6.2 px and 0.32).
+    trusted less, τ comes late. On the 100 ``validation`` encounters (truth-noise source, scored
+    as ``track_eval.py`` does) the 0.5-s prediction RMSE is 4.42 px with ``s₀ = 0.45`` and 4.15
+    with 0.6, τ's median error 0.18 and 0.20; a faster size process (``accel_size_s2`` 0.3
+    instead of 0.1) leaves the RMSE as it is and lets the lossy observer's (30% of the frames
+    dropped) grow from 4.4 to 4.7 px, and with the shipped CNN to 10.9 px against 6.5. (The
+    first 40 of these encounters alone preferred 0.45 and 0.3: the error is made by a few
+    frames near the closest approach, and 40 encounters hold too few of them to choose by.)
 
     A blob cut by the image's margin is a *partial* measurement (``obstacle.py``, step 4): its
     ``ln O`` is NaN in ``z`` and the update uses ``(u, v)`` alone (the exact marginal: their
@@ -118,12 +120,12 @@ class TrackerConfig(StrictModel):
 
     accel_sizes_s2: float = Field(0.3, ge=0, description="σ of relative acceleration, sizes/s²")
     accel_uv_px_s2: float = Field(3.0, ge=0, description="σ of image acceleration, px/s²")
-    accel_size_s2: float = Field(0.3, ge=0, description="σ of ln O's acceleration, 1/s²")
+    accel_size_s2: float = Field(0.1, ge=0, description="σ of ln O's acceleration, 1/s²")
     centroid_noise_px: float = Field(0.4, gt=0, description="σ₀ of the centre, px")
     centroid_noise_per_sqrt_px: float = Field(
         0.08, ge=0, description="k: the centre's noise grows as k·√O"
     )
-    size_noise: float = Field(0.45, gt=0, description="s₀ of ln O (module docstring)")
+    size_noise: float = Field(0.6, gt=0, description="s₀ of ln O (module docstring)")
     size_noise_boundary: float = Field(0.5, ge=0, description="c_b: ln O's noise grows as c_b/√O")
     initial_speed_px_s: float = Field(40.0, gt=0, description="σ of u̇, v̇ at initiation")
     initial_size_rate_s: float = Field(0.5, gt=0, description="σ of d ln O/dt at initiation, 1/s")

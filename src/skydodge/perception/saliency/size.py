@@ -2,7 +2,7 @@
 
 A saliency network does not draw a small target at its size. The shipped CNN spreads a target
 of one or two pixels over a blob of two or three, and reaches the threshold on only the core of
-one of 10–30 px; from 1 to 15 px of true area its blob grows as about the 0.66th power of it
+one of 10–30 px; from 1 to 15 px of true area its blob grows as about the 0.7th power of it
 (``models/detector_cnn.md``). The tracker reads the size's growth as the approach (``τ = 2 /
 (d ln O/dt)``, ``tracker.py``), so a compressed size is a late τ and a slow looming rate in the
 policy's observation, by half on small targets. A size calibration undoes that, per detector:
