@@ -239,7 +239,7 @@ TRACKING_COLUMNS = {  # key: (heading, format)
 
 
 def tracking_section(results: Path, out: Path) -> Section:
-    """One row per tracking configuration (the file stem)."""
+    """One row per tracking configuration (the file stem), then one per intruder kind."""
     files = sorted((results / "tracking").glob("*.json"))
     if not files:
         command = f"skydodge track eval --method cnn --json {results / 'tracking' / 'cnn.json'}"
@@ -248,8 +248,14 @@ def tracking_section(results: Path, out: Path) -> Section:
     for path in files:
         payload = load_json(path)
         with reading([path], "a `skydodge track eval` result"):
-            cells = [fmt(payload.get(key), kind) for key, (_, kind) in TRACKING_COLUMNS.items()]
-            rows.append([path.stem, str(payload.get("suite", NONE)), *cells])
+            suite = str(payload.get("suite", NONE))
+            parts = {path.stem: payload} | {
+                f"{path.stem}, {kind}": figures
+                for kind, figures in payload.get("by_kind", {}).items()
+            }
+            for name, figures in parts.items():
+                cells = [fmt(figures.get(key), kind) for key, (_, kind) in TRACKING_COLUMNS.items()]
+                rows.append([name, suite, *cells])
     header = ["configuration", "suite", *(heading for heading, _ in TRACKING_COLUMNS.values())]
     return Section("Tracking", markdown_rows(header, rows), files)
 
