@@ -202,3 +202,18 @@ def test_training_learns_to_find_the_blob(sky, tmp_path):
     assert history[-1]["train_loss"] < 0.85 * history[0]["train_loss"]
     # Pd counts blobs confirmed by their peak (perception/obstacle.py): 5 of the 6 targets.
     assert history[-1]["val_maxF"] > 0.85 and history[-1]["val_Pd"] > 0.75
+
+
+def test_retraining_over_calibrated_weights_says_their_calibration_is_stale(sky, tmp_path):
+    from typer.testing import CliRunner
+
+    from skydodge.cli import app
+
+    data, val = sky
+    out = tmp_path / "run.pt"
+    (tmp_path / "run.size.json").write_text("{}")  # a calibration of the weights replaced
+    args = ["detector", "train", "--data", str(data), "--val", str(val), "--out", str(out)]
+    args += ["--epochs", "1", "--steps-per-epoch", "2", "--batch-size", "4", "--crop-size", "64"]
+    result = CliRunner().invoke(app, args)
+    assert result.exit_code == 0, result.output
+    assert "stale" in result.output and "detector calibrate" in result.output

@@ -90,3 +90,11 @@ def test_the_extractor_measures_the_calibrated_size():
     assert plain.pixels == calibrated.pixels == 9
     assert np.exp(plain.measured()[2]) == pytest.approx(9.0)
     assert np.exp(calibrated.measured()[2]) == pytest.approx(20.0)
+
+
+def test_the_shipped_detector_carries_the_calibration_fitted_for_it():
+    """Fails when the shipped weights change without `skydodge detector calibrate`."""
+    from skydodge.perception.saliency import make_method
+
+    calibration = make_method("cnn").size_calibration
+    assert calibration is not None and calibration.pairs >= 1000

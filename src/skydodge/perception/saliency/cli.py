@@ -234,6 +234,13 @@ def detector_train(
         )
     history = train(data, out, settings, val, resume, threads=threads)
     console.print(f"wrote {out} after {len(history)} epochs (log {out}.csv)")
+    from skydodge.perception.saliency.size import calibration_path
+
+    if calibration_path(out).is_file():  # fitted for the weights this run replaced
+        console.print(
+            f"[yellow]{calibration_path(out)} is now stale: refit it with `skydodge detector "
+            f"calibrate --data {data} --weights {out}`[/yellow]"
+        )
 
 
 @detector_app.command("calibrate")
