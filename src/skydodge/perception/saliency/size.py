@@ -159,6 +159,6 @@ def calibration_for(weights: Path) -> SizeCalibration | None:
     if source.is_file() and calibration.weights_sha256 != sha256(source):
         raise PerceptionError(
             f"{path} was fitted for another version of {source}; refit it with "
-            f"`skydodge detector calibrate --weights {source}`"
+            f"`skydodge detector calibrate --data TRAINING_DATA --weights {source}`"
         )
     return calibration
