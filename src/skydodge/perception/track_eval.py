@@ -55,7 +55,7 @@ from skydodge.config import StrictModel
 from skydodge.envs.avoid import AvoidTask, EnvConfig
 from skydodge.geometry import wrap_angle
 from skydodge.perception.saliency import SaliencyMethod
-from skydodge.perception.saliency.metrics import GROW_PX
+from skydodge.perception.saliency.metrics import GROW_PX, clear_of_margin
 from skydodge.perception.saliency.size import SizeCalibration
 from skydodge.perception.tracked import TrackedObserver
 from skydodge.perception.tracker import TrackerConfig
@@ -251,7 +251,6 @@ class TrackingEvaluation:
         records = {"track": _Record.empty(), "drop": _Record.empty()}
         ids: dict[str, set] = {"track": set(), "drop": set()}
         truths, hold, ttc_true, last = [], [], [], np.full(2, np.nan)
-        width, height = self.config.camera.width, self.config.camera.height
         for frame in frames:
             saliency = source(frame.image, frame.truth)
             attitude = ([frame.roll], [frame.heading_offset], [frame.pitch])
@@ -265,8 +264,7 @@ class TrackingEvaluation:
             records["track"].add(full, frame.truth, ids["track"])
             records["drop"].add(lossy, frame.truth, ids["drop"])
             box = frame.truth.bbox
-            whole = box is not None and box[0] > 0 and box[1] > 0
-            whole = whole and box[2] < width and box[3] < height
+            whole = box is not None and clear_of_margin(box, frame.truth.mask.shape)
             truths.append((frame.truth.pixels, frame.truth.centre_uv.copy(), whole))
             ttc_true.append(frame.ttc_true_s)
         self._score(records, truths, hold, ttc_true)

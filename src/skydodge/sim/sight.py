@@ -48,9 +48,10 @@ def sight_lines(
     while not world.finished.all():
         flying, obstacle = ~world.finished, world.obstacle  # (an ended encounter flies on, unseen)
         for level, pixels in enumerate(pixel_counts):
-            new = np.isnan(reached_time[level]) & obstacle.visible & (obstacle.pixels >= pixels)
-            reached_range[level, new & flying] = obstacle.range_m[new & flying]
-            reached_time[level, new & flying] = world.time[new & flying]
+            new = flying & np.isnan(reached_time[level]) & obstacle.visible
+            new &= obstacle.pixels >= pixels
+            reached_range[level, new] = obstacle.range_m[new]
+            reached_time[level, new] = world.time[new]
         world.step(world.mission_heading, np.zeros(count))
         entered = flying & np.isnan(nmac_time) & world.nmac
         nmac_time[entered] = world.time[entered]

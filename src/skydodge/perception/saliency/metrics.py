@@ -96,6 +96,14 @@ class Truth:
         return "<10" if self.pixels < 10 else "10-100" if self.pixels <= 100 else ">100"
 
 
+def clear_of_margin(box: tuple[int, int, int, int], shape: tuple[int, int]) -> bool:
+    """Does the box ``(x0, y0, x1, y1)`` (as :attr:`Truth.box`) leave a pixel between it and
+    every margin of an image of ``shape`` (height, width), so that nothing of it is cut?"""
+    x0, y0, x1, y1 = box
+    height, width = shape
+    return x0 > 0 and y0 > 0 and x1 < width and y1 < height
+
+
 def find_blobs(saliency: np.ndarray) -> list[Blob]:
     """The blobs of a map (module doc), strongest first: the runtime extractor's blobs
     (``perception/obstacle.py``), so the evaluation scores what the tracker is given."""

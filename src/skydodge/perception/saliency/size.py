@@ -38,7 +38,7 @@ import numpy as np
 from skydodge.config import atomic_write_text
 from skydodge.perception import PerceptionError
 from skydodge.perception.saliency.infer import sha256
-from skydodge.perception.saliency.metrics import Truth, find_blobs
+from skydodge.perception.saliency.metrics import Truth, clear_of_margin, find_blobs
 
 FORMAT = "skydodge-size-calibration/1"
 PAIRS_PER_KNOT = 60
@@ -128,19 +128,13 @@ def size_pairs(detector, samples: Iterable) -> tuple[list[int], list[float]]:
     for sample in samples:
         truth = Truth.of(sample.mask)
         area = (sample.meta or {}).get("area_px", truth.pixels if truth else 0)
-        if truth is None or area <= 0 or _touches_margin(truth.box, sample.mask.shape):
+        if truth is None or area <= 0 or not clear_of_margin(truth.box, sample.mask.shape):
             continue
         blobs = find_blobs(np.clip(detector.predict(sample.image), 0.0, 1.0))
         if blobs and truth.contains(blobs[0].x, blobs[0].y):
             blobs_found.append(blobs[0].pixels)
             truths.append(float(area))
     return blobs_found, truths
-
-
-def _touches_margin(box: tuple[int, int, int, int], shape: tuple[int, int]) -> bool:
-    x0, y0, x1, y1 = box
-    height, width = shape
-    return x0 <= 0 or y0 <= 0 or x1 >= width or y1 >= height
 
 
 def calibration_path(weights: Path) -> Path:
