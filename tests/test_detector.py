@@ -164,6 +164,35 @@ def test_training_refuses_to_overwrite_or_to_resume_something_else(sky, tmp_path
         train(data, tmp_path / "new.pt", TINY, val, resume=True, progress=False)
 
 
+def test_fine_tuning_starts_from_its_weights_and_resumes_only_from_them(sky, tmp_path):
+    data, val = sky
+    base = tmp_path / "base.pt"
+    train(data, base, TINY.model_copy(update={"epochs": 1}), val, progress=False)
+    # A learning rate of nothing: the fine-tuned weights are its start (the batch-norm
+    # statistics, which are not learnt, move).
+    still = TINY.model_copy(update={"epochs": 1, "learning_rate": 1e-30, "weight_decay": 0.0})
+    tuned = tmp_path / "tuned.pt"
+    train(data, tuned, still, val, progress=False, init=base)
+    a, b = load_weights(base)["state_dict"], load_weights(tuned)["state_dict"]
+    learnt = [name for name, _ in build("cnn").named_parameters()]
+    assert all(torch.allclose(a[key], b[key]) for key in learnt)
+    fresh = tmp_path / "fresh.pt"
+    train(data, fresh, still, val, progress=False)
+    assert not torch.allclose(a[learnt[0]], load_weights(fresh)["state_dict"][learnt[0]])
+    assert load_weights(tuned)["init"]["path"] == str(base)
+
+    other = tmp_path / "other.pt"
+    train(data, other, TINY.model_copy(update={"epochs": 1, "seed": 5}), val, progress=False)
+    with pytest.raises(PerceptionError, match="other weights"):
+        train(data, tuned, still, val, resume=True, progress=False, init=other)
+    with pytest.raises(PerceptionError, match="would overwrite its start"):
+        train(data, base, still, val, progress=False, init=base)
+    u2 = tmp_path / "u2.pt"
+    save_weights(u2, "u2netp", build("u2netp"))
+    with pytest.raises(PerceptionError, match="u2netp network, not cnn"):
+        train(data, tmp_path / "x.pt", still, val, progress=False, init=u2)
+
+
 def test_hard_negatives_are_the_brightest_clutter_not_a_targets_edge():
     """One mined pixel (1/1024 of a 32×32 crop): a bright background pixel far from the target
     adds its whole cross-entropy; the same pixel beside the target (its blurred edge) is spared."""

@@ -92,7 +92,7 @@ def detector_eval(
     dataset = SaliencyDataset(data)
     detectors = _detectors(method, weights or [])
     frames = range(min(limit or len(dataset), len(dataset)))
-    evaluators = [SaliencyEvaluator() for _ in detectors]
+    evaluators = [SaliencyEvaluator(d.size_calibration) for d in detectors]
     for index in track(frames, description=f"evaluating on {data}", transient=True):
         sample = dataset[index]
         for detector, evaluator in zip(detectors, evaluators, strict=True):
@@ -202,6 +202,10 @@ def detector_train(
         float, typer.Option(min=0.0, max=1.0, help="Share of the run before hard negatives start.")
     ] = 0.3,
     seed: Annotated[int, typer.Option(min=0)] = 0,
+    init: Annotated[
+        Path | None,
+        typer.Option(help="Start from these weights (.pt) instead of random ones: fine-tuning."),
+    ] = None,
     resume: Annotated[bool, typer.Option(help="Continue from OUT.ckpt.")] = False,
     threads: Annotated[
         int, typer.Option(min=0, help="CPU threads for PyTorch (0: its default, all cores).")
@@ -232,7 +236,7 @@ def detector_train(
             },
             "detector train options",
         )
-    history = train(data, out, settings, val, resume, threads=threads)
+    history = train(data, out, settings, val, resume, threads=threads, init=init)
     console.print(f"wrote {out} after {len(history)} epochs (log {out}.csv)")
     from skydodge.perception.saliency.size import calibration_path
 

@@ -25,6 +25,11 @@ down the strongest response of a network that cannot yet tell a target from clut
 network learns to see nothing (300 steps found no target at all, against 7% without it).
 
 *Learning rate*: linear warm-up, then a cosine decay to 2% of the peak, AdamW.
+
+*Fine-tuning.* ``init`` starts the network from another weights file instead of random
+weights (a new schedule, a new optimiser): to adapt the shipped detector to a user's own
+footage, or to give it a second cosine cycle at larger crops. The checkpoint records the
+SHA-256 of that file, so a resume from other initial weights is refused.
 """
 
 from __future__ import annotations
@@ -198,6 +203,7 @@ def train(
     resume: bool = False,
     progress: bool = True,
     threads: int = 0,
+    init: Path | None = None,
 ) -> list[dict]:
     """Train (or resume) a network; returns the per-epoch history (module docstring).
 
@@ -210,11 +216,13 @@ def train(
     if threads:
         torch.set_num_threads(threads)
 
-    from skydodge.perception.saliency.infer import save_weights
+    from skydodge.perception.saliency.infer import save_weights, sha256
     from skydodge.perception.saliency.models import build, normalise
 
     out = Path(out)
     checkpoint_path = out.with_name(out.name + ".ckpt")
+    if init is not None and Path(init).resolve() == out.resolve():
+        raise PerceptionError(f"--init and --out are both {out}: the run would overwrite its start")
     if checkpoint_path.exists() and not resume:
         raise PerceptionError(
             f"{checkpoint_path} exists: pass --resume to continue that run, or choose another --out"
@@ -225,13 +233,18 @@ def train(
     device = torch.device("cuda" if torch.cuda.is_available() else "cpu")
     train_frames, val_frames = split(data, val, config, progress)
     torch.manual_seed(config.seed)
-    network = build(config.architecture).to(device)
+    network = build(config.architecture)
+    start = None
+    if init is not None:
+        _initialise(network, Path(init), config.architecture)
+        start = sha256(Path(init))
+    network = network.to(device)
     optimiser = torch.optim.AdamW(
         network.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay
     )
     history: list[dict] = []
     if resume:
-        history = _restore(checkpoint_path, config, train_frames, network, optimiser)
+        history = _restore(checkpoint_path, config, train_frames, start, network, optimiser)
 
     total = config.epochs * config.steps_per_epoch
     with _progress(progress) as bar:
@@ -270,13 +283,14 @@ def train(
             }
             history.append(row)
             bar.console.print(_describe(row))
-            _save(out, checkpoint_path, config, train_frames, network, optimiser, history)
+            _save(out, checkpoint_path, config, train_frames, start, network, optimiser, history)
             save_weights(
                 out,
                 config.architecture,
                 network,
                 config=config.model_dump(),
                 data=train_frames.fingerprint,
+                init=None if init is None else {"path": str(init), "sha256": start},
                 history=history,
             )
     return history
@@ -328,7 +342,19 @@ def _describe(row: dict) -> str:
 # ------------------------------------------------------------------------- checkpoints
 
 
-def _save(out, checkpoint_path, config, frames, network, optimiser, history) -> None:
+def _initialise(network, init: Path, architecture: str) -> None:
+    """Load the starting weights of a fine-tuning run (module docstring)."""
+    from skydodge.perception.saliency.infer import load_weights
+
+    payload = load_weights(init)
+    if payload["architecture"] != architecture:
+        raise PerceptionError(
+            f"--init {init} holds a {payload['architecture']} network, not {architecture}"
+        )
+    network.load_state_dict(payload["state_dict"])
+
+
+def _save(out, checkpoint_path, config, frames, start, network, optimiser, history) -> None:
     import torch
 
     buffer = io.BytesIO()
@@ -336,6 +362,7 @@ def _save(out, checkpoint_path, config, frames, network, optimiser, history) -> 
         {
             "config": config.model_dump(),
             "data": frames.fingerprint,
+            "init": start,
             "network": network.state_dict(),
             "optimiser": optimiser.state_dict(),
             "history": history,
@@ -350,7 +377,7 @@ def _save(out, checkpoint_path, config, frames, network, optimiser, history) -> 
     atomic_write_text(out.with_name(out.name + ".csv"), log.getvalue())
 
 
-def _restore(checkpoint_path, config, frames, network, optimiser) -> list[dict]:
+def _restore(checkpoint_path, config, frames, start, network, optimiser) -> list[dict]:
     import torch
 
     try:
@@ -369,6 +396,11 @@ def _restore(checkpoint_path, config, frames, network, optimiser) -> list[dict]:
     if saved_data != frames.fingerprint:
         raise PerceptionError(
             f"{checkpoint_path} was trained on other data ({saved_data}, now {frames.fingerprint})"
+        )
+    if state.get("init") != start:
+        raise PerceptionError(
+            f"{checkpoint_path} was started from other weights (--init sha256 "
+            f"{state.get('init')}, now {start}); resume with the same --init"
         )
     network.load_state_dict(state["network"])
     optimiser.load_state_dict(state["optimiser"])
