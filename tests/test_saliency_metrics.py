@@ -10,6 +10,7 @@ from skydodge.perception.saliency.metrics import (
     find_blobs,
     score_frame,
 )
+from skydodge.perception.saliency.size import SizeCalibration
 
 
 def known_maps(count=5, shape=(60, 80), seed=0):
@@ -80,6 +81,12 @@ def test_detection_of_a_hand_made_map_with_a_known_answer():
     assert score.band == "<10" and score.detected and score.false_alarms == 1
     assert score.centroid_err_px == pytest.approx(2 * np.sqrt(2))
     assert score.o_rel_err == pytest.approx((25 - 9) / 9)
+    # A detector known to draw a 9-px target as a 25-px blob: read through the calibration
+    # that says so (one knot, unit slope in ln O), the blob's O is the truth's.
+    halving = SizeCalibration(np.log([25.0]), np.log([9.0]))
+    calibrated = score_frame(saliency, target_mask(), halving)
+    assert calibrated.o_rel_err == pytest.approx(0.0, abs=1e-12)
+    assert SaliencyEvaluator(halving).step(saliency, target_mask()) == calibrated
 
 
 def test_the_strongest_blob_is_the_highest_peak_even_when_smaller():

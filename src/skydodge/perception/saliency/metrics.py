@@ -19,7 +19,8 @@ pixel count ``O`` — from the map alone:
    high one confirms it; the level was chosen on validation data, ``perception/obstacle.py``).
    Every method is scored by this one rule.
 2. *The chosen blob* is the strongest: highest peak, then largest saliency mass. Its centroid
-   is saliency-weighted; its ``O`` is its pixel count.
+   is saliency-weighted; its ``O`` is its pixel count, read through the detector's size
+   calibration where it has one (``size.py``), as the tracker reads it.
 3. *Pd*: the chosen blob's centroid lies in the ground-truth box grown by 3 px on every side.
    *False alarms*: every blob whose centroid lies outside that box (in a frame without an
    obstacle: every blob), per image. *Centroid error* (px) and *relative error of O*
@@ -35,7 +36,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from py_sod_metrics import (
@@ -50,6 +51,9 @@ from py_sod_metrics import (
 
 from skydodge.perception import PerceptionError
 from skydodge.perception.obstacle import label_blobs
+
+if TYPE_CHECKING:
+    from skydodge.perception.saliency.size import SizeCalibration
 
 BETA2 = 0.3
 GROW_PX = 3
@@ -127,7 +131,9 @@ class FrameScore:
     o_rel_err: float | None
 
 
-def score_frame(saliency: np.ndarray, mask: np.ndarray) -> FrameScore:
+def score_frame(
+    saliency: np.ndarray, mask: np.ndarray, size_calibration: SizeCalibration | None = None
+) -> FrameScore:
     """Detection metrics of one map against its mask (module doc, steps 1–3)."""
     blobs = find_blobs(saliency)
     truth = Truth.of(mask)
@@ -138,8 +144,11 @@ def score_frame(saliency: np.ndarray, mask: np.ndarray) -> FrameScore:
         return FrameScore(truth.band, False, false_alarms, None, None)
     best = blobs[0]
     error = math.hypot(best.x - truth.x, best.y - truth.y)
+    size = best.pixels
+    if size_calibration is not None:
+        size = float(size_calibration.target_pixels(size))
     return FrameScore(
-        truth.band, True, false_alarms, error, abs(best.pixels - truth.pixels) / truth.pixels
+        truth.band, True, false_alarms, error, abs(size - truth.pixels) / truth.pixels
     )
 
 
@@ -199,9 +208,13 @@ class _Standard:
 
 
 class SaliencyEvaluator:
-    """Accumulates maps and masks, frame by frame; :meth:`results` gives every metric."""
+    """Accumulates maps and masks, frame by frame; :meth:`results` gives every metric.
 
-    def __init__(self) -> None:
+    ``size_calibration``: the detector's (its ``size_calibration``), through which ``O`` is
+    read; None scores the blob's pixel count."""
+
+    def __init__(self, size_calibration: SizeCalibration | None = None) -> None:
+        self.size_calibration = size_calibration
         self._standard = {"all": _Standard()} | {name: _Standard() for name in SIZE_BANDS}
         self.scores: list[FrameScore] = []
 
@@ -215,7 +228,7 @@ class SaliencyEvaluator:
         if saliency.dtype not in (np.float32, np.float64):
             raise PerceptionError(f"saliency maps must be float32 or float64, got {saliency.dtype}")
         saliency = np.clip(saliency, 0.0, 1.0)
-        score = score_frame(saliency, mask)
+        score = score_frame(saliency, mask, self.size_calibration)
         if score.band != "none":
             for group in ("all", score.band):
                 self._standard[group].step(saliency, mask.astype(bool))
