@@ -9,10 +9,12 @@
    component is kept only if its peak reaches :data:`CONFIRM_PEAK` (0.95): hysteresis, as in
    Canny's edge detector — the low threshold draws the blob's outline, so that its pixel count
    is the target's, and the high one decides whether there is a blob at all. The level was
-   chosen on the validation set (seed 11, 300 frames) with the shipped CNN as the one, among
-   0.5, 0.8, 0.9, 0.95, 0.97, 0.98, 0.99 and 0.995, that maximises detections minus false
-   alarms per frame: Pd − FA is 0.670 at 0.95 against 0.590 without it, false alarms fall from
-   0.09 to 0.01 per frame, and Pd stays at 0.68 (0.91 for targets of 10 px or more).
+   chosen on the validation set (seed 11, 300 frames) with the CNN of the detector's first
+   training stage (``models/detector_cnn.md``) as the one, among 0.5, 0.8, 0.9, 0.95, 0.97,
+   0.98, 0.99 and 0.995, that maximises detections minus false alarms per frame: Pd − FA is
+   0.670 at 0.95 against 0.590 without it, false alarms fall from 0.09 to 0.01 per frame, and
+   Pd stays at 0.68 (0.91 for targets of 10 px or more). For the shipped CNN it is still the
+   best (0.688, tied with 0.97; no false alarm on validation from 0.95 up).
 2. *Candidates* are the 8-connected components above the threshold (OpenCV), each with its
    saliency-weighted centre ``(u, v)`` (DESIGN.md: u right, v down, from the image centre), its
    pixel count, the target size ``O`` it stands for (the count, or through the detector's size
