@@ -219,9 +219,9 @@ def train(
     from skydodge.perception.saliency.infer import save_weights, sha256
     from skydodge.perception.saliency.models import build, normalise
 
-    out = Path(out)
+    out, init = Path(out), None if init is None else Path(init)
     checkpoint_path = out.with_name(out.name + ".ckpt")
-    if init is not None and Path(init).resolve() == out.resolve():
+    if init is not None and init.resolve() == out.resolve():
         raise PerceptionError(f"--init and --out are both {out}: the run would overwrite its start")
     if checkpoint_path.exists() and not resume:
         raise PerceptionError(
@@ -236,8 +236,8 @@ def train(
     network = build(config.architecture)
     start = None
     if init is not None:
-        _initialise(network, Path(init), config.architecture)
-        start = sha256(Path(init))
+        _initialise(network, init, config.architecture)
+        start = sha256(init)
     network = network.to(device)
     optimiser = torch.optim.AdamW(
         network.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay
