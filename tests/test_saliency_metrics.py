@@ -83,10 +83,10 @@ def test_detection_of_a_hand_made_map_with_a_known_answer():
     assert score.o_rel_err == pytest.approx((25 - 9) / 9)
     # A detector known to draw a 9-px target as a 25-px blob: read through the calibration
     # that says so (one knot, unit slope in ln O), the blob's O is the truth's.
-    halving = SizeCalibration(np.log([25.0]), np.log([9.0]))
-    calibrated = score_frame(saliency, target_mask(), halving)
+    bloated = SizeCalibration(np.log([25.0]), np.log([9.0]))
+    calibrated = score_frame(saliency, target_mask(), bloated)
     assert calibrated.o_rel_err == pytest.approx(0.0, abs=1e-12)
-    assert SaliencyEvaluator(halving).step(saliency, target_mask()) == calibrated
+    assert SaliencyEvaluator(bloated).step(saliency, target_mask()) == calibrated
 
 
 def test_the_strongest_blob_is_the_highest_peak_even_when_smaller():
