@@ -269,13 +269,26 @@ def reacquire(candidates: list[Candidate], gate: Gate) -> Candidate | None:
     return candidates[nearest] if np.isfinite(distances[nearest]) else None
 
 
-def select(candidates: list[Candidate], gate: Gate | None) -> Extraction:
-    """The extraction of a valid map's candidates (module doc, steps 3–5)."""
-    chosen = choose(candidates, gate)
-    if chosen is None and gate is not None and candidates:
-        chosen = reacquire(candidates, gate)
-        return Extraction(candidates, chosen, reacquired=chosen is not None)
-    return Extraction(candidates, chosen)
+def select(found: list[Candidate] | str, gate: Gate | None) -> Extraction:
+    """The extraction of a map's candidates (module doc, steps 3–5); ``found`` is
+    :func:`find_candidates`' answer: the candidates, or why the map is not used."""
+    if isinstance(found, str):
+        return Extraction([], None, found)
+    chosen = choose(found, gate)
+    if chosen is None and gate is not None and found:
+        chosen = reacquire(found, gate)
+        return Extraction(found, chosen, reacquired=chosen is not None)
+    return Extraction(found, chosen)
+
+
+def find_candidates(
+    saliency: object, shape: tuple[int, int], calibration: SizeCalibration | None = None
+) -> list[Candidate] | str:
+    """The candidates of one map of the given ``(height, width)``, blob sizes through the
+    detector's size ``calibration`` if any; or, for a map that cannot be used, why: flagged,
+    not raised (module doc)."""
+    problem = check_map(saliency, shape)
+    return problem if problem is not None else candidates_of(saliency, calibration)
 
 
 def extract(
@@ -284,10 +297,5 @@ def extract(
     gate: Gate | None = None,
     calibration: SizeCalibration | None = None,
 ) -> Extraction:
-    """Candidates and the obstacle of one map of the given ``(height, width)``, blob sizes
-    through the detector's size ``calibration`` if any; a map that cannot be used is flagged,
-    not raised (module doc)."""
-    problem = check_map(saliency, shape)
-    if problem is not None:
-        return Extraction([], None, problem)
-    return select(candidates_of(saliency, calibration), gate)
+    """Candidates and the obstacle of one map (:func:`find_candidates`, then :func:`select`)."""
+    return select(find_candidates(saliency, shape, calibration), gate)

@@ -43,11 +43,13 @@ import numpy as np
 
 from skydodge.envs.avoid import RATE_LIMIT, STATE_FEATURES, AvoidVisionEnv, EnvConfig
 from skydodge.geometry import body_to_world, focal_length_px, wrap_angle
-from skydodge.perception.obstacle import Extraction, extract, select
+from skydodge.perception.obstacle import Candidate, Extraction, find_candidates, select
 from skydodge.perception.saliency import SaliencyMethod, make_method
 from skydodge.perception.saliency.size import SizeCalibration
 from skydodge.perception.tracker import Tracker, TrackerConfig, camera_rotation, measurement
 from skydodge.sim.camera import CameraConfig
+
+FRAME_LOST = "frame lost"
 
 
 class TrackedObserver:
@@ -120,7 +122,29 @@ class TrackedObserver:
         heading_offset: np.ndarray,
         pitch: np.ndarray | None = None,
     ) -> np.ndarray:
-        """One saliency map per encounter (None: the frame was lost) → observations (N, 9).
+        """One saliency map per encounter (None: the frame was lost) → observations (N, 9):
+        each map's candidate blobs (``obstacle.py``), then :meth:`observe_candidates`."""
+        return self.observe_candidates(
+            [self.candidates(saliency) for saliency in maps], roll, heading_offset, pitch
+        )
+
+    def candidates(self, saliency: np.ndarray | None) -> list[Candidate] | str:
+        """The candidate blobs of one map, their sizes through the size calibration; or why the
+        map is not used (a lost frame, or a map ``obstacle.check_map`` rejects)."""
+        if saliency is None:
+            return FRAME_LOST
+        return find_candidates(saliency, (self.height, self.width), self.size_calibration)
+
+    def observe_candidates(
+        self,
+        found: Sequence[list[Candidate] | str],
+        roll: np.ndarray,
+        heading_offset: np.ndarray,
+        pitch: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Each encounter's candidates (:meth:`candidates`: strongest first, or why there are
+        none) → observations (N, 9). Kept apart from the maps so that recorded detections can
+        be tracked again under other tracker settings (``track_eval.py``).
 
         ``roll`` is the ownship's bank (rad), ``heading_offset`` its heading minus the mission
         heading (rad), ``pitch`` its pitch (rad; None: level), each (N,). Together they give
@@ -134,12 +158,8 @@ class TrackedObserver:
         self._camera = camera.copy()
         self.tracker.predict(rotation)
         self.challenger.predict(rotation)
-        shape = (self.height, self.width)
         self.extractions = [
-            Extraction([], None, "frame lost")
-            if saliency is None
-            else extract(saliency, shape, self.tracker.gate(row), self.size_calibration)
-            for row, saliency in enumerate(maps)
+            select(blobs, self.tracker.gate(row)) for row, blobs in enumerate(found)
         ]
         rivals = [
             select([c for c in e.candidates if c is not e.chosen], self.challenger.gate(row))
