@@ -1,4 +1,5 @@
-"""``skydodge track``: watch the tracker on one encounter (``run``), score it on a suite (``eval``).
+"""``skydodge track``: watch the tracker on one encounter (``run``), score it on a suite (``eval``),
+score a suite's recorded detections again under other tracker settings (``replay``).
 
 ``--method truth-noise`` is the ground truth + noise saliency source of ``track_eval.py`` (a
 benchmark aid, not a detector); every other name is a detector of ``make_method``.
@@ -27,6 +28,20 @@ MethodOption = Annotated[
 ]
 WeightsOption = Annotated[Path | None, typer.Option(help="Weights of a learned detector.")]
 ConfigOption = Annotated[Path | None, typer.Option("--config", help="TOML [EnvConfig].")]
+TrackerOption = Annotated[
+    Path | None, typer.Option(help="TOML of tracker settings (TrackerConfig's fields).")
+]
+DropOption = Annotated[
+    float, typer.Option(min=0.0, max=0.95, help="Share of frames the lossy observer loses.")
+]
+
+
+def tracker_config(path: Path | None):
+    """The tracker settings of a TOML file, the defaults without one."""
+    from skydodge.config import load_toml
+    from skydodge.perception.tracker import TrackerConfig
+
+    return load_toml(TrackerConfig, path) if path else TrackerConfig()
 
 
 def saliency_source(method: str, weights: Path | None, seed: int):
@@ -50,19 +65,19 @@ def track_run(
     weights: WeightsOption = None,
     seed: Annotated[int, typer.Option(help="Renderer (and truth-noise) seed.")] = 0,
     config: ConfigOption = None,
+    tracker: TrackerOption = None,
 ) -> None:
     """Fly one encounter unequipped and write its video: saliency overlay, candidate blobs,
     chosen blob, track with its 2-σ ellipse, predicted path and τ."""
     from skydodge.cli import env_config
     from skydodge.eval.video import write_video
     from skydodge.perception.track_eval import fly_rendered, make_observer
-    from skydodge.perception.tracker import TrackerConfig
     from skydodge.sim.encounters import resolve_suite
 
     spec = resolve_suite(suite)[index]
     settings = env_config(config)
     source, size_calibration = saliency_source(method, weights, seed)
-    observer = make_observer(settings, TrackerConfig(), size_calibration)
+    observer = make_observer(settings, tracker_config(tracker), size_calibration)
     frames, path = [], []
     for frame in fly_rendered(spec, settings, seed):
         saliency = source(frame.image, frame.truth)
@@ -80,30 +95,66 @@ def track_eval(
     method: MethodOption = "cnn",
     weights: WeightsOption = None,
     count: Annotated[int | None, typer.Option(min=1, help="First N encounters only.")] = None,
-    drop_fraction: Annotated[float, typer.Option(min=0.0, max=0.95)] = 0.3,
+    drop_fraction: DropOption = 0.3,
     seed: Annotated[int, typer.Option(help="Seed of renderer noise and frame drops.")] = 0,
     config: ConfigOption = None,
+    tracker: TrackerOption = None,
+    record: Annotated[
+        Path | None,
+        typer.Option(help="Also keep every frame's detections here (.npz), for `track replay`."),
+    ] = None,
 ) -> None:
     """Track every encounter of a suite (flown unequipped) and write the tracking figures."""
     from skydodge.cli import env_config
+    from skydodge.perception.recording import Recording
     from skydodge.perception.track_eval import evaluate_tracking
     from skydodge.sim.encounters import resolve_suite
 
     encounters = resolve_suite(suite)
+    settings = env_config(config)
     source, size_calibration = saliency_source(method, weights, seed)
+    meta = {"suite": encounters.name, "method": method, "weights": weights and str(weights)}
+    meta |= {"seed": seed, "env_config": settings.model_dump(mode="json")}
+    recording = Recording(meta) if record else None
     results = {"method": method} | evaluate_tracking(
         encounters,
         source,
-        env_config(config),
-        None,
+        settings,
+        tracker_config(tracker),
         count,
         drop_fraction,
         seed,
         progress=True,
         size_calibration=size_calibration,
+        recording=recording,
     )
     atomic_write_text(json_out, json.dumps(results, indent=2))
     print_tracking(results, f"skydodge track eval — {encounters.name}, {method}")
+    console.print(f"wrote {json_out}")
+    if recording is not None:
+        recording.save(record)
+        console.print(f"wrote {record}")
+
+
+@track_app.command("replay")
+def track_replay(
+    detections: Annotated[Path, typer.Argument(help="A recording of `track eval --record`.")],
+    json_out: Annotated[Path, typer.Option("--json", help="Write the figures here.")],
+    drop_fraction: DropOption = 0.3,
+    tracker: TrackerOption = None,
+) -> None:
+    """Track a recording's detections again, with other tracker settings: the figures of
+    `track eval` in about a minute, without rendering or detecting."""
+    from skydodge.perception.recording import Recording
+    from skydodge.perception.track_eval import replay_tracking
+
+    recording = Recording.load(detections)
+    method = recording.meta["method"]
+    results = {"method": method} | replay_tracking(
+        recording, tracker_config(tracker), drop_fraction, progress=True
+    )
+    atomic_write_text(json_out, json.dumps(results, indent=2))
+    print_tracking(results, f"skydodge track replay — {results['suite']}, {method}")
     console.print(f"wrote {json_out}")
 
 

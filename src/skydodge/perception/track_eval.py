@@ -34,6 +34,11 @@ sees every frame, and one from which ``drop_fraction`` of the frames are taken a
     track is young and its size is counted in a few whole pixels while it sweeps across the
     image fastest; an aircraft is seen from 500 m. The overall figures mix the two.
 
+The tracker sees a frame only through its candidate blobs, so every flight's detections can be
+kept (``recording.py``) and tracked again under other settings by :func:`replay_tracking`, which
+gives the same figures for the same settings in a fiftieth of the time: what tuning the tracker
+to a detector needs.
+
 :class:`TruthNoiseSaliency` is a benchmark and test aid, *not a detector*: it makes saliency
 maps from the renderer's exact coverage plus pixel noise, random clutter spots and random
 target dropouts, so the tracker can be developed and judged without a trained CNN. Like the
@@ -44,20 +49,21 @@ and a clutter spot's centre reach 1, so both pass the extractor's confirmation
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
 from pydantic import Field
 from rich.progress import track
 
-from skydodge.config import StrictModel
+from skydodge.config import StrictModel, validate
 from skydodge.envs.avoid import AvoidTask, EnvConfig
 from skydodge.geometry import wrap_angle
+from skydodge.perception.recording import Detection, Encounter, FrameTruth, Recording
 from skydodge.perception.saliency import SaliencyMethod
 from skydodge.perception.saliency.metrics import GROW_PX, clear_of_margin
 from skydodge.perception.saliency.size import SizeCalibration
-from skydodge.perception.tracked import TrackedObserver
+from skydodge.perception.tracked import FRAME_LOST, TrackedObserver
 from skydodge.perception.tracker import TrackerConfig
 from skydodge.sim.encounters import EncounterSuite
 from skydodge.sim.render import GroundTruth, Renderer
@@ -177,13 +183,41 @@ def make_observer(
     )
 
 
-def on_target(uv: np.ndarray, truth: GroundTruth) -> bool:
-    """Is the centre ``uv`` in the target's box grown by :data:`GROW_PX`?"""
-    if truth.bbox is None:
+def frame_truth(frame: Frame) -> FrameTruth:
+    """What a rendered frame is scored against (``recording.py``)."""
+    truth = frame.truth
+    box = truth.bbox
+    return FrameTruth(
+        truth.pixels,
+        box,
+        truth.centre_uv.copy(),
+        box is not None and clear_of_margin(box, truth.mask.shape),
+        frame.ttc_true_s,
+        frame.roll,
+        frame.pitch,
+        frame.heading_offset,
+    )
+
+
+def detect(
+    frames: Iterator[Frame],
+    source: SaliencySource,
+    observer: TrackedObserver,
+) -> Iterator[Detection]:
+    """Each frame's truth and the candidates of ``source``'s map, as ``observer`` finds them
+    (its size calibration)."""
+    for frame in frames:
+        yield frame_truth(frame), observer.candidates(source(frame.image, frame.truth))
+
+
+def on_target(uv: np.ndarray, bbox: tuple[int, int, int, int] | None, shape: tuple) -> bool:
+    """Is the centre ``uv`` in the box ``bbox`` of a target in an image of ``(height, width)``,
+    grown by :data:`GROW_PX`?"""
+    if bbox is None:
         return False
-    height, width = truth.mask.shape
+    height, width = shape
     x, y = uv[0] + width / 2, uv[1] + height / 2
-    x0, y0, x1, y1 = truth.bbox
+    x0, y0, x1, y1 = bbox
     return x0 - GROW_PX <= x <= x1 + GROW_PX and y0 - GROW_PX <= y <= y1 + GROW_PX
 
 
@@ -201,9 +235,12 @@ class _Record:
     def empty(cls) -> _Record:
         return cls([], [], [], [])
 
-    def add(self, observer: TrackedObserver, truth: GroundTruth, confirmed_ids: set) -> None:
+    def add(self, observer: TrackedObserver, bbox: tuple | None, confirmed_ids: set) -> None:
         tracker = observer.tracker
-        held = bool(tracker.confirmed[0]) and on_target(tracker.image_state()[0][0, :2], truth)
+        shape = (observer.height, observer.width)
+        held = bool(tracker.confirmed[0]) and on_target(
+            tracker.image_state()[0][0, :2], bbox, shape
+        )
         self.held.append(held)
         self.predicted.append(observer.trajectory(HORIZON_S)[0, -1])
         ttc = tracker.time_to_collision()
@@ -239,43 +276,39 @@ class TrackingEvaluation:
         self.ttc_closing: list[bool] = []
         self.false_tracks = 0
 
-    def add(
-        self, frames: Iterator[Frame], source: SaliencySource, drop_seed: int, kind: str
-    ) -> None:
-        """Track one flight's frames (of an intruder of ``kind``) through ``source`` and record
-        them."""
+    def observer(self) -> TrackedObserver:
+        """A fresh observer of one flight, with this evaluation's settings."""
+        return make_observer(self.config, self.tracker, self.size_calibration)
+
+    def add(self, detections: Iterable[Detection], drop_seed: int, kind: str) -> None:
+        """Track one flight's detections (of an intruder of ``kind``) and record them: one
+        observer sees every frame, the other loses ``drop_fraction`` of them (``drop_seed``)."""
         drops = np.random.default_rng(drop_seed)
-        full, lossy = (
-            make_observer(self.config, self.tracker, self.size_calibration) for _ in range(2)
-        )
+        full, lossy = self.observer(), self.observer()
         records = {"track": _Record.empty(), "drop": _Record.empty()}
         ids: dict[str, set] = {"track": set(), "drop": set()}
-        truths, hold, ttc_true, last = [], [], [], np.full(2, np.nan)
-        for frame in frames:
-            saliency = source(frame.image, frame.truth)
-            attitude = ([frame.roll], [frame.heading_offset], [frame.pitch])
-            full.observe_maps([saliency], *attitude)
+        truths, hold, last = [], [], np.full(2, np.nan)
+        for truth, found in detections:
+            attitude = ([truth.roll], [truth.heading_offset], [truth.pitch])
+            full.observe_candidates([found], *attitude)
             dropped = drops.random() < self.drop_fraction
-            lossy.observe_maps([None if dropped else saliency], *attitude)
+            lossy.observe_candidates([FRAME_LOST if dropped else found], *attitude)
             chosen = full.extractions[0].chosen
             if chosen is not None:
                 last = np.array([chosen.u, chosen.v])
             hold.append(last)
-            records["track"].add(full, frame.truth, ids["track"])
-            records["drop"].add(lossy, frame.truth, ids["drop"])
-            box = frame.truth.bbox
-            whole = box is not None and clear_of_margin(box, frame.truth.mask.shape)
-            truths.append((frame.truth.pixels, frame.truth.centre_uv.copy(), whole))
-            ttc_true.append(frame.ttc_true_s)
-        self._score(records, truths, hold, ttc_true)
+            records["track"].add(full, truth.bbox, ids["track"])
+            records["drop"].add(lossy, truth.bbox, ids["drop"])
+            truths.append(truth)
+        self._score(records, truths, hold)
         if kind not in self.by_kind:
             self.by_kind[kind] = TrackingEvaluation(self.config, self.tracker, self.drop_fraction)
-        self.by_kind[kind]._score(records, truths, hold, ttc_true)
+        self.by_kind[kind]._score(records, truths, hold)
 
-    def _score(self, records, truths, hold, ttc_true) -> None:
-        pixels = np.array([p for p, _, _ in truths])
-        centre = np.array([c for _, c, _ in truths])
-        whole = np.array([w for _, _, w in truths])
+    def _score(self, records, truths: list[FrameTruth], hold) -> None:
+        pixels = np.array([t.pixels for t in truths])
+        centre = np.array([t.centre_uv for t in truths])
+        whole = np.array([t.whole for t in truths])
         track = records["track"]
         held = np.array(track.held)
         self.encounters += 1
@@ -295,7 +328,7 @@ class TrackingEvaluation:
             scored = np.array(record.held) & later
             error = np.array(predicted)[scored] - target[scored]
             self.errors[name] += list(np.einsum("ni,ni->n", error, error))
-        ttc_true = np.array(ttc_true)
+        ttc_true = np.array([t.ttc_true_s for t in truths])
         closing = held & (ttc_true < TTC_MAX_S)
         self.ttc_errors += list(np.abs(np.array(track.tau)[closing] / ttc_true[closing] - 1))
         self.ttc_closing += list(np.array(track.closing)[closing])
@@ -343,10 +376,12 @@ def evaluate_tracking(
     seed: int = 0,
     progress: bool = False,
     size_calibration: SizeCalibration | None = None,
+    recording: Recording | None = None,
 ) -> dict:
     """The tracking figures (module docstring) over the first ``count`` encounters of ``suite``
     (all by default); ``seed`` seeds the renderer's noise and the frame drops;
-    ``size_calibration`` is the detector's (``saliency/size.py``)."""
+    ``size_calibration`` is the detector's (``saliency/size.py``). Each flight's detections
+    are added to ``recording`` if one is given (``recording.py``)."""
     config, tracker = config or EnvConfig(), tracker or TrackerConfig()
     evaluation = TrackingEvaluation(config, tracker, drop_fraction, size_calibration)
     specs = suite.encounters[:count]
@@ -354,5 +389,24 @@ def evaluate_tracking(
         list(enumerate(specs)), "tracking", disable=not progress, transient=True
     ):
         frames = fly_rendered(spec, config, seed + index)
-        evaluation.add(frames, source, seed + index, spec.intruder.kind.value)
+        detections = list(detect(frames, source, evaluation.observer()))
+        kind = spec.intruder.kind.value
+        evaluation.add(detections, seed + index, kind)
+        if recording is not None:
+            recording.encounters.append(Encounter(kind, seed + index, detections))
     return {"suite": suite.name} | evaluation.results()
+
+
+def replay_tracking(
+    recording: Recording,
+    tracker: TrackerConfig | None = None,
+    drop_fraction: float = 0.3,
+    progress: bool = False,
+) -> dict:
+    """The tracking figures of a recording's detections (``recording.py``), tracked with
+    ``tracker``'s settings; the frames are dropped with the recording's seeds."""
+    config = validate(EnvConfig, recording.meta["env_config"], f"{recording.source} (env_config)")
+    evaluation = TrackingEvaluation(config, tracker or TrackerConfig(), drop_fraction)
+    for encounter in track(recording.encounters, "replay", disable=not progress, transient=True):
+        evaluation.add(encounter.detections, encounter.drop_seed, encounter.kind)
+    return {"suite": recording.meta["suite"]} | evaluation.results()
