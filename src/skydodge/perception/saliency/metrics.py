@@ -120,6 +120,12 @@ def find_blobs(saliency: np.ndarray) -> list[Blob]:
     ]
 
 
+def detecting_blob(blobs: list[Blob], truth: Truth) -> Blob | None:
+    """The blob that detects the target (module doc): the strongest, if its centroid lies in
+    the target's box grown by :data:`GROW_PX`; None if there is none or it lies elsewhere."""
+    return blobs[0] if blobs and truth.contains(blobs[0].x, blobs[0].y) else None
+
+
 @dataclass(frozen=True)
 class FrameScore:
     """What the detection metrics record of one frame (``band`` is ``none`` without obstacle)."""
@@ -140,9 +146,9 @@ def score_frame(
     if truth is None:
         return FrameScore("none", False, len(blobs), None, None)
     false_alarms = sum(not truth.contains(b.x, b.y) for b in blobs)
-    if not blobs or not truth.contains(blobs[0].x, blobs[0].y):
+    best = detecting_blob(blobs, truth)
+    if best is None:
         return FrameScore(truth.band, False, false_alarms, None, None)
-    best = blobs[0]
     error = math.hypot(best.x - truth.x, best.y - truth.y)
     size = best.pixels
     if size_calibration is not None:

@@ -38,7 +38,12 @@ import numpy as np
 from skydodge.config import atomic_write_text
 from skydodge.perception import PerceptionError
 from skydodge.perception.saliency.infer import sha256
-from skydodge.perception.saliency.metrics import Truth, clear_of_margin, find_blobs
+from skydodge.perception.saliency.metrics import (
+    Truth,
+    clear_of_margin,
+    detecting_blob,
+    find_blobs,
+)
 
 FORMAT = "skydodge-size-calibration/1"
 PAIRS_PER_KNOT = 60
@@ -130,9 +135,9 @@ def size_pairs(detector, samples: Iterable) -> tuple[list[int], list[float]]:
         area = (sample.meta or {}).get("area_px", truth.pixels if truth else 0)
         if truth is None or area <= 0 or not clear_of_margin(truth.box, sample.mask.shape):
             continue
-        blobs = find_blobs(np.clip(detector.predict(sample.image), 0.0, 1.0))
-        if blobs and truth.contains(blobs[0].x, blobs[0].y):
-            blobs_found.append(blobs[0].pixels)
+        blob = detecting_blob(find_blobs(np.clip(detector.predict(sample.image), 0.0, 1.0)), truth)
+        if blob is not None:
+            blobs_found.append(blob.pixels)
             truths.append(float(area))
     return blobs_found, truths
 
