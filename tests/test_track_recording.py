@@ -51,6 +51,9 @@ def test_a_replayed_recording_gives_the_evaluation_s_figures_and_other_settings_
     assert result.exit_code == 0, result.output
     assert figures(replayed) == figures(evaluated)  # exactly: same detections, seeds, settings
     assert figures(replayed)["frames"] == 102 and figures(replayed)["method"] == "truth-noise"
+    by_size = figures(evaluated)["ttc_by_size"]  # τ's error per target size band
+    assert sum(band["ttc_frames"] for band in by_size.values()) == figures(evaluated)["ttc_frames"]
+    assert set(by_size) <= {"<10", "10-100", ">100"} and len(by_size) >= 2
 
     strict = tmp_path / "strict.toml"  # confirm only after 8 hits in a row: later, less held
     strict.write_text("confirm_hits = 8\nconfirm_window = 8\n")

@@ -25,7 +25,9 @@ sees every frame, and one from which ``drop_fraction`` of the frames are taken a
     ``τ_true = range / −range rate`` under 10 s: the tracker's estimate τ, infinite where it
     sees no approach (an infinite median is written as null). ``ttc_not_closing_share`` is
     the share of those frames in which the track is not yet flagged closing (``tracker.py``:
-    the approach is not significant).
+    the approach is not significant). ``ttc_by_size`` gives the median and its frames for
+    each size band of the target's mask (the detector's: < 10, 10–100, > 100 px), since the
+    size's growth, τ's only cue, is read from a few whole pixels in the first band.
 ``false_tracks_per_min``
     tracks confirmed away from the target (or while none is in view), per minute flown.
 ``by_kind``
@@ -61,7 +63,7 @@ from skydodge.envs.avoid import AvoidTask, EnvConfig
 from skydodge.geometry import wrap_angle
 from skydodge.perception.recording import Detection, Encounter, FrameTruth, Recording
 from skydodge.perception.saliency import SaliencyMethod
-from skydodge.perception.saliency.metrics import GROW_PX, clear_of_margin
+from skydodge.perception.saliency.metrics import GROW_PX, SIZE_BANDS, clear_of_margin, size_band
 from skydodge.perception.saliency.size import SizeCalibration
 from skydodge.perception.tracked import FRAME_LOST, TrackedObserver
 from skydodge.perception.tracker import TrackerConfig
@@ -274,6 +276,7 @@ class TrackingEvaluation:
         self.errors: dict[str, list[float]] = {"track": [], "hold": [], "drop": []}
         self.ttc_errors: list[float] = []
         self.ttc_closing: list[bool] = []
+        self.ttc_bands: list[str] = []  # the target's size band (SIZE_BANDS) in each τ frame
         self.false_tracks = 0
 
     def observer(self) -> TrackedObserver:
@@ -332,6 +335,18 @@ class TrackingEvaluation:
         closing = held & (ttc_true < TTC_MAX_S)
         self.ttc_errors += list(np.abs(np.array(track.tau)[closing] / ttc_true[closing] - 1))
         self.ttc_closing += list(np.array(track.closing)[closing])
+        self.ttc_bands += [size_band(n) for n in pixels[closing]]
+
+    def _ttc_by_size(self) -> dict:
+        """τ's median error and frame count for the targets of each size band."""
+        bands, errors = np.array(self.ttc_bands), np.array(self.ttc_errors)
+        by_size = {}
+        for band in SIZE_BANDS:
+            chosen = bands == band
+            if chosen.any():
+                median = _finite(np.median(errors[chosen]))
+                by_size[band] = {"ttc_frames": int(chosen.sum()), "ttc_rel_err_median": median}
+        return by_size
 
     def results(self) -> dict:
         def rmse(name: str) -> float | None:
@@ -339,7 +354,7 @@ class TrackingEvaluation:
 
         track, hold = rmse("track"), rmse("hold")
         minutes = self.frames * self.config.dt / 60
-        median_ttc = float(np.median(self.ttc_errors)) if self.ttc_errors else None
+        median_ttc = np.median(self.ttc_errors) if self.ttc_errors else None
         by_kind = {kind: self.by_kind[kind].results() for kind in sorted(self.by_kind)}
         return {
             "encounters": self.encounters,
@@ -348,10 +363,7 @@ class TrackingEvaluation:
             "pred_rmse_hold_px": hold,
             "pred_rmse_ratio": track / hold if track is not None and hold else None,
             "pred_rmse_drop30_px": rmse("drop"),
-            # JSON has no infinity: an infinite median (τ mostly not closing) is written as null
-            "ttc_rel_err_median": median_ttc
-            if median_ttc is not None and median_ttc < np.inf
-            else None,
+            "ttc_rel_err_median": _finite(median_ttc),
             "ttc_not_closing_share": 1.0 - float(np.mean(self.ttc_closing))
             if self.ttc_closing
             else None,
@@ -361,6 +373,7 @@ class TrackingEvaluation:
             "pred_frames": len(self.errors["track"]),
             "pred_frames_cut": self.cut,
             "ttc_frames": len(self.ttc_errors),
+            "ttc_by_size": self._ttc_by_size(),
             "false_tracks": self.false_tracks,
             "drop_fraction": self.drop_fraction,
         } | ({"by_kind": by_kind} if by_kind else {})
@@ -410,3 +423,8 @@ def replay_tracking(
     for encounter in track(recording.encounters, "replay", disable=not progress, transient=True):
         evaluation.add(encounter.detections, encounter.drop_seed, encounter.kind)
     return {"suite": recording.meta["suite"]} | evaluation.results()
+
+
+def _finite(value: float | None) -> float | None:
+    """``value`` as JSON can hold it: an infinite median (τ mostly infinite) becomes null."""
+    return float(value) if value is not None and np.isfinite(value) else None

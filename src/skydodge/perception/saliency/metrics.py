@@ -60,6 +60,11 @@ GROW_PX = 3
 SIZE_BANDS = ("<10", "10-100", ">100")  # O < 10, 10 ≤ O ≤ 100, O > 100 (pixels)
 
 
+def size_band(pixels: int) -> str:
+    """The entry of :data:`SIZE_BANDS` of a target of ``pixels``."""
+    return "<10" if pixels < 10 else "10-100" if pixels <= 100 else ">100"
+
+
 @dataclass(frozen=True)
 class Blob:
     """A connected region of the thresholded map. ``x, y``: saliency-weighted centroid in
@@ -97,7 +102,7 @@ class Truth:
     @property
     def band(self) -> str:
         """Its entry of :data:`SIZE_BANDS`."""
-        return "<10" if self.pixels < 10 else "10-100" if self.pixels <= 100 else ">100"
+        return size_band(self.pixels)
 
 
 def clear_of_margin(box: tuple[int, int, int, int], shape: tuple[int, int]) -> bool:
