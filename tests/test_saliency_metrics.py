@@ -138,3 +138,20 @@ def test_size_bands(pixels, band):
     mask = np.zeros((20, 20), bool)
     mask.ravel()[:pixels] = True
     assert Truth.of(mask).band == band
+
+
+def test_targets_above_and_below_the_horizon_are_scored_apart_where_it_is_known():
+    evaluator = SaliencyEvaluator()
+    hit = np.zeros((60, 80), np.float32)
+    hit[21, 31] = 1.0
+    evaluator.step(hit, target_mask(), above_horizon=True)
+    evaluator.step(np.zeros((60, 80), np.float32), target_mask(), above_horizon=False)  # missed
+    evaluator.step(hit, target_mask(), above_horizon=False)
+    evaluator.step(hit, target_mask())  # real data: no horizon in its metadata
+    by_horizon = evaluator.results("split")["by_horizon"]
+    assert by_horizon["above"]["Pd"] == 1.0 and by_horizon["above"]["obstacle_frames"] == 1
+    assert by_horizon["below"]["Pd"] == 0.5 and by_horizon["below"]["Pd_by_size"]["<10"] == 0.5
+    assert by_horizon["below"]["Pd_by_size"][">100"] is None
+    unknown = SaliencyEvaluator()
+    unknown.step(hit, target_mask())
+    assert "by_horizon" not in unknown.results("real")

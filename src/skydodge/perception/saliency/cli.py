@@ -96,7 +96,8 @@ def detector_eval(
     for index in track(frames, description=f"evaluating on {data}", transient=True):
         sample = dataset[index]
         for detector, evaluator in zip(detectors, evaluators, strict=True):
-            evaluator.step(detector.predict(sample.image), sample.mask)
+            above = (sample.meta or {}).get("above_horizon")
+            evaluator.step(detector.predict(sample.image), sample.mask, above)
     results = [e.results(d.name) for d, e in zip(detectors, evaluators, strict=True)]
     payload = results[0] if len(results) == 1 else results
     atomic_write_text(json_out, json.dumps(payload, indent=1))

@@ -29,7 +29,10 @@ pixel count ``O`` — from the map alone:
 Ground truth comes from the mask alone (its pixel count, bounding box and centroid), so real and
 simulated datasets are scored alike. Frames without an obstacle count toward false alarms only.
 Results are also split by the target's size ``O_true``: under 10 px, 10 to 100 px, over 100 px,
-and ``none`` (no obstacle: frames and false alarms only).
+and ``none`` (no obstacle: frames and false alarms only). Where a frame's metadata says whether
+the target is above the horizon (simulated data: ``meta.jsonl``'s ``above_horizon``), the
+detection metrics are split by that too (``by_horizon``, with ``Pd`` per size band): a target
+against the sky and one against the ground are different problems.
 """
 
 from __future__ import annotations
@@ -228,9 +231,13 @@ class SaliencyEvaluator:
         self.size_calibration = size_calibration
         self._standard = {"all": _Standard()} | {name: _Standard() for name in SIZE_BANDS}
         self.scores: list[FrameScore] = []
+        self.above_horizon: list[bool | None] = []  # each frame's, None where unknown
 
-    def step(self, saliency: np.ndarray, mask: np.ndarray) -> FrameScore:
-        """Score one saliency map (H, W) in [0, 1] against its boolean mask (H, W)."""
+    def step(
+        self, saliency: np.ndarray, mask: np.ndarray, above_horizon: bool | None = None
+    ) -> FrameScore:
+        """Score one saliency map (H, W) in [0, 1] against its boolean mask (H, W);
+        ``above_horizon``: where the target is, if known (module docstring)."""
         saliency = np.asarray(saliency)
         if saliency.shape != mask.shape:
             raise PerceptionError(
@@ -244,6 +251,7 @@ class SaliencyEvaluator:
             for group in ("all", score.band):
                 self._standard[group].step(saliency, mask.astype(bool))
         self.scores.append(score)
+        self.above_horizon.append(above_horizon)
         return score
 
     def results(self, method: str) -> dict[str, Any]:
@@ -252,7 +260,19 @@ class SaliencyEvaluator:
         by_size = {"none": self._group("none", [s for s in self.scores if s.band == "none"])}
         for name in SIZE_BANDS:
             by_size[name] = self._group(name, [s for s in self.scores if s.band == name])
-        return {**overall, "by_size": by_size, "curves": self._standard["all"].curves()}
+        by_horizon = self._by_horizon()
+        extra = {"by_horizon": by_horizon} if by_horizon else {}
+        return {**overall, "by_size": by_size, **extra, "curves": self._standard["all"].curves()}
+
+    def _by_horizon(self) -> dict[str, Any]:
+        """The detection metrics of the targets above and below the horizon, where known."""
+        by_horizon = {}
+        for side, above in (("above", True), ("below", False)):
+            scores = [s for s, h in zip(self.scores, self.above_horizon, strict=True) if h is above]
+            if any(s.band != "none" for s in scores):
+                pd = {b: _mean([s.detected for s in scores if s.band == b]) for b in SIZE_BANDS}
+                by_horizon[side] = self._group(side, scores) | {"Pd_by_size": pd}
+        return by_horizon
 
     def _group(self, name: str, scores: list[FrameScore]) -> dict[str, Any]:
         with_obstacle = [s for s in scores if s.band != "none"]
