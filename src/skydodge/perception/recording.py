@@ -1,14 +1,15 @@
 """A tracking evaluation's detections, kept so that the tracker can be judged again without
 rendering and detecting again (``skydodge track eval --record``, ``skydodge track replay``).
 
-Rendering a suite and running the detector over it is nearly all of ``track eval``'s time (about
-50 minutes for the CNN on the 200 ``tracking`` encounters, two CPU cores); the tracker itself
-takes about a minute. The tracker's input is only each frame's candidate blobs (``obstacle.py``)
-and the ownship's attitude, and its score only needs the frame's truth, so a recording holds
-exactly these: :class:`FrameTruth` and the candidates (sizes already through the detector's
-size calibration), or why the frame's map was not used. Replayed with the recording's own seed
-and settings it gives the evaluation's figures exactly (the tests hold it to that); with other
-tracker settings, theirs, on the same detections.
+Rendering a suite and running the detector over it is nearly all of ``track eval``'s time: 28
+minutes for the CNN on the 200 ``tracking`` encounters on the project's 2-core machine (shared
+with another job for part of it), against 90 seconds to replay them. The tracker's input is
+only each frame's candidate blobs (``obstacle.py``) and the ownship's attitude, and its score
+only needs the frame's truth, so a recording holds exactly these: :class:`FrameTruth` and the
+candidates (sizes already through the detector's size calibration), or why the frame's map was
+not used. Replayed with the recording's own seed and settings it gives the evaluation's figures
+exactly (the tests hold it to that); with other tracker settings, theirs, on the same
+detections.
 
 The file is a NumPy ``.npz`` of flat arrays, written atomically: one row per frame, one per
 candidate (``first`` gives each frame's first candidate), and ``meta``, a JSON text with the

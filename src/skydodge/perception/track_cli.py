@@ -144,7 +144,7 @@ def track_replay(
     tracker: TrackerOption = None,
 ) -> None:
     """Track a recording's detections again, with other tracker settings: the figures of
-    `track eval` in about a minute, without rendering or detecting."""
+    `track eval` in a minute or two, without rendering or detecting."""
     from skydodge.perception.recording import Recording
     from skydodge.perception.track_eval import replay_tracking
 

@@ -38,8 +38,8 @@ sees every frame, and one from which ``drop_fraction`` of the frames are taken a
 
 The tracker sees a frame only through its candidate blobs, so every flight's detections can be
 kept (``recording.py``) and tracked again under other settings by :func:`replay_tracking`, which
-gives the same figures for the same settings in a fiftieth of the time: what tuning the tracker
-to a detector needs.
+gives the same figures for the same settings in a twentieth of the time: what tuning the
+tracker to a detector needs.
 
 :class:`TruthNoiseSaliency` is a benchmark and test aid, *not a detector*: it makes saliency
 maps from the renderer's exact coverage plus pixel noise, random clutter spots and random
