@@ -63,6 +63,8 @@ def test_a_replayed_recording_gives_the_evaluation_s_figures_and_other_settings_
     )
     assert result.exit_code == 0, result.output
     assert figures(again)["frames"] == figures(evaluated)["frames"]
+    assert figures(again)["tracker"] == {"confirm_hits": 8, "confirm_window": 8}
+    assert "tracker" not in figures(evaluated)  # the defaults: nothing to say
     assert figures(again)["track_held"] < figures(evaluated)["track_held"]
 
 

@@ -9,13 +9,16 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import numpy as np
 import typer
 from rich.console import Console
 
 from skydodge.config import atomic_write_text
+
+if TYPE_CHECKING:
+    from skydodge.perception.tracker import TrackerConfig
 
 TRUTH_NOISE = "truth-noise"
 CANDIDATE, CHOSEN, TRACK = (120, 255, 120), (0, 255, 255), (255, 255, 0)
@@ -36,12 +39,19 @@ DropOption = Annotated[
 ]
 
 
-def tracker_config(path: Path | None):
+def tracker_config(path: Path | None) -> TrackerConfig:
     """The tracker settings of a TOML file, the defaults without one."""
     from skydodge.config import load_toml
     from skydodge.perception.tracker import TrackerConfig
 
     return load_toml(TrackerConfig, path) if path else TrackerConfig()
+
+
+def provenance(method: str, tracker: TrackerConfig) -> dict:
+    """The head of a results file: the method and, where they are not the defaults, the
+    tracker settings that made the figures."""
+    changed = tracker.model_dump(exclude_defaults=True)
+    return {"method": method} | ({"tracker": changed} if changed else {})
 
 
 def saliency_source(method: str, weights: Path | None, seed: int):
@@ -116,11 +126,12 @@ def track_eval(
     meta = {"suite": encounters.name, "method": method, "weights": weights and str(weights)}
     meta |= {"seed": seed, "env_config": settings.model_dump(mode="json")}
     recording = Recording(meta) if record else None
-    results = {"method": method} | evaluate_tracking(
+    tracking = tracker_config(tracker)
+    results = provenance(method, tracking) | evaluate_tracking(
         encounters,
         source,
         settings,
-        tracker_config(tracker),
+        tracking,
         count,
         drop_fraction,
         seed,
@@ -149,9 +160,9 @@ def track_replay(
     from skydodge.perception.track_eval import replay_tracking
 
     recording = Recording.load(detections)
-    method = recording.meta["method"]
-    results = {"method": method} | replay_tracking(
-        recording, tracker_config(tracker), drop_fraction, progress=True
+    method, tracking = recording.meta["method"], tracker_config(tracker)
+    results = provenance(method, tracking) | replay_tracking(
+        recording, tracking, drop_fraction, progress=True
     )
     atomic_write_text(json_out, json.dumps(results, indent=2))
     print_tracking(results, f"skydodge track replay — {results['suite']}, {method}")
