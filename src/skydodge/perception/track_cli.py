@@ -149,7 +149,10 @@ def track_eval(
 
 @track_app.command("replay")
 def track_replay(
-    detections: Annotated[Path, typer.Argument(help="A recording of `track eval --record`.")],
+    detections: Annotated[
+        Path,
+        typer.Argument(exists=True, dir_okay=False, help="A recording of `track eval --record`."),
+    ],
     json_out: Annotated[Path, typer.Option("--json", help="Write the figures here.")],
     drop_fraction: DropOption = 0.3,
     tracker: TrackerOption = None,
