@@ -49,7 +49,8 @@
    the radius of a small, distant target's track.
 
 A map that is empty, wrongly shaped, not floating point, or holds NaN or infinite values is not
-used: :func:`extract` flags it (``problem``) and returns no obstacle, so the tracker coasts and a
+used: :func:`find_candidates` gives the reason instead of candidates, and :func:`extract` (one
+map, start to end) flags it (``problem``) and returns no obstacle, so the tracker coasts and a
 flight loop carries on; the caller decides whether a flag is fatal.
 """
 
