@@ -10,7 +10,7 @@ import torch
 
 from skydodge.perception import PerceptionError
 from skydodge.perception.saliency import make_method
-from skydodge.perception.saliency.data import write_png
+from skydodge.perception.saliency.data import SaliencyDataset, write_png
 from skydodge.perception.saliency.infer import (
     LearnedSaliency,
     export_onnx,
@@ -18,7 +18,7 @@ from skydodge.perception.saliency.infer import (
     save_weights,
 )
 from skydodge.perception.saliency.models import build
-from skydodge.perception.saliency.train import TrainConfig, saliency_loss, train
+from skydodge.perception.saliency.train import Frames, TrainConfig, saliency_loss, train
 
 
 def sky_dataset(root: Path, count: int, seed: int) -> Path:
@@ -44,9 +44,16 @@ def sky(tmp_path_factory) -> tuple[Path, Path]:
 
 
 # Mining from the first step: the resume test stands in for an interrupted run with a one-epoch
-# run, and where the mining starts depends on the run's length.
+# run, and where the mining starts depends on the run's length. Half of each batch drawn by the
+# frames' losses, so that the resume must also restore those.
 TINY = TrainConfig(
-    epochs=2, steps_per_epoch=3, batch_size=4, crop_size=64, warmup_steps=2, hard_negatives_from=0
+    epochs=2,
+    steps_per_epoch=3,
+    batch_size=4,
+    crop_size=64,
+    warmup_steps=2,
+    hard_negatives_from=0,
+    hard_frames=0.5,
 )
 
 
@@ -205,12 +212,41 @@ def test_hard_negatives_are_the_brightest_clutter_not_a_targets_edge():
 
     def mined(logit):
         return float(
-            saliency_loss([logit], target, 0.0, 1 / 1024) - saliency_loss([logit], target, 0.0)
+            saliency_loss([logit], target, 0.0, 1 / 1024)[0]
+            - saliency_loss([logit], target, 0.0)[0]
         )
 
     softplus = torch.nn.functional.softplus
     assert mined(far) == pytest.approx(float(softplus(torch.tensor(3.0))), abs=1e-5)
     assert mined(beside) == pytest.approx(float(softplus(torch.tensor(-6.0))), abs=1e-5)
+
+
+def test_each_crops_loss_is_its_share_and_a_missed_target_weighs_most():
+    """Per crop, the same terms as the batch's loss: one crop's loss is the batch's, and of two
+    crops the one whose target the network misses has the larger loss."""
+    target = torch.zeros(2, 1, 32, 32)
+    target[..., 10:13, 10:13] = 1.0
+    logits = torch.full((2, 1, 32, 32), -6.0)
+    logits[0, :, 10:13, 10:13] = 6.0  # crop 0 found, crop 1 missed
+    side = logits + 1.0
+    loss, per_crop = saliency_loss([logits[:1], side[:1]], target[:1], 0.4, 1 / 1024)
+    assert float(per_crop[0]) == pytest.approx(float(loss), rel=1e-6)
+    loss, per_crop = saliency_loss([logits, side], target, 0.4)
+    assert per_crop[1] > 3 * per_crop[0]
+    assert not per_crop.requires_grad
+
+
+def test_hard_frames_are_drawn_by_their_losses_and_none_changes_nothing(sky):
+    """``hard_frames`` 0 draws exactly a uniform batch; a frame that holds all the loss takes
+    every hard draw, while the uniform share still reaches the others."""
+    frames = Frames(SaliencyDataset(sky[0]), np.arange(8), "frames", progress=False)
+    assert np.array_equal(
+        frames.draw(16, 0.0, np.random.default_rng(3)),
+        np.random.default_rng(3).integers(0, 8, 16),
+    )
+    frames.remember(np.arange(8), np.array([0, 0, 0, 2.0, 0, 0, 0, 0]))
+    drawn = frames.draw(16, 0.5, np.random.default_rng(3))
+    assert np.all(drawn[8:] == 3) and len(set(drawn[:8])) > 1
 
 
 def test_training_learns_to_find_the_blob(sky, tmp_path):

@@ -202,6 +202,12 @@ def detector_train(
     hard_negatives_from: Annotated[
         float, typer.Option(min=0.0, max=1.0, help="Share of the run before hard negatives start.")
     ] = 0.3,
+    hard_frames: Annotated[
+        float,
+        typer.Option(
+            min=0.0, max=1.0, help="Share of each batch drawn in proportion to its frame's loss."
+        ),
+    ] = 0.0,
     seed: Annotated[int, typer.Option(min=0)] = 0,
     init: Annotated[
         Path | None,
@@ -233,6 +239,7 @@ def detector_train(
                 "learning_rate": learning_rate,
                 "hard_negatives": hard_negatives,
                 "hard_negatives_from": hard_negatives_from,
+                "hard_frames": hard_frames,
                 "seed": seed,
             },
             "detector train options",

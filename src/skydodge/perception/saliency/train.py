@@ -24,6 +24,14 @@ switched on only after ``hard_negatives_from`` of the run: mined from the first 
 down the strongest response of a network that cannot yet tell a target from clutter, and the
 network learns to see nothing (300 steps found no target at all, against 7% without it).
 
+*Hard frames.* A share ``hard_frames`` of each batch is drawn not uniformly but in proportion
+to each frame's loss when it was last drawn (frames not yet drawn count at the mean of those
+that were): frame-level hard-example mining. The network under-fits targets against the ground
+on its own training frames (``models/detector_cnn.md``), and a uniform draw shows it the few it
+gets wrong no more often than the many it already gets right. The rest of the batch stays
+uniform, so every frame is still seen; with ``hard_frames`` 0 the draws are exactly those of a
+run without it. The frames' losses are part of the checkpoint, so a resume stays exact.
+
 *Learning rate*: linear warm-up, then a cosine decay to 2% of the peak, AdamW.
 
 *Fine-tuning.* ``init`` starts the network from another weights file instead of random
@@ -71,6 +79,9 @@ class TrainConfig(StrictModel):
     hard_negatives_from: float = Field(
         0.3, ge=0, le=1, description="share of the run after which hard negatives are mined"
     )
+    hard_frames: float = Field(
+        0.0, ge=0, le=1, description="share of each batch drawn in proportion to its frame's loss"
+    )
     validation_frames: int = Field(
         200, ge=1, description="frames held out of --data when no --val is given"
     )
@@ -88,7 +99,8 @@ class TrainConfig(StrictModel):
 
 
 class Frames:
-    """Images and masks held in memory (lists: real datasets mix sizes)."""
+    """Images and masks held in memory (lists: real datasets mix sizes), and each frame's loss
+    when it was last drawn (NaN: never; module docstring, *hard frames*)."""
 
     def __init__(self, dataset: SaliencyDataset, indices: np.ndarray, what: str, progress: bool):
         self.images: list[np.ndarray] = []
@@ -104,21 +116,39 @@ class Frames:
         for index in indices:
             digest.update(dataset.stems[int(index)].encode())
         self.fingerprint = f"{dataset.root.name}:{len(indices)}:{digest.hexdigest()[:16]}"
+        self.losses = np.full(len(indices), np.nan)
 
     def __len__(self) -> int:
         return len(self.images)
 
+    def draw(self, count: int, hard_share: float, rng: np.random.Generator) -> np.ndarray:
+        """Indices of ``count`` frames: uniform, but for a ``hard_share`` of them drawn in
+        proportion to the frames' last losses (module docstring)."""
+        hard = round(hard_share * count)
+        uniform = rng.integers(0, len(self), count - hard)
+        if not hard:
+            return uniform
+        seen = np.isfinite(self.losses)
+        weights = np.where(seen, self.losses, self.losses[seen].mean() if seen.any() else 1.0)
+        return np.concatenate([uniform, rng.choice(len(self), hard, p=weights / weights.sum())])
+
+    def remember(self, indices: np.ndarray, losses: np.ndarray) -> None:
+        """Record the losses of the frames just drawn (a frame drawn twice keeps the last)."""
+        self.losses[indices] = losses
+
     def batch(self, config: TrainConfig, rng: np.random.Generator) -> tuple[np.ndarray, ...]:
-        """(B, 3, S, S) float32 pixels and (B, 1, S, S) float32 masks of augmented crops."""
+        """(B, 3, S, S) float32 pixels and (B, 1, S, S) float32 masks of augmented crops, and
+        the (B,) indices of the frames they were cut from."""
         pixels, masks = [], []
-        for index in rng.integers(0, len(self), config.batch_size):
+        indices = self.draw(config.batch_size, config.hard_frames, rng)
+        for index in indices:
             image, mask = sample_crop(
                 self.images[index], self.masks[index], config.crop_size, config.on_target, rng
             )
             image, mask = augment(image, mask, rng)
             pixels.append(image.transpose(2, 0, 1))
             masks.append(mask[None])
-        return np.stack(pixels).astype(np.float32), np.stack(masks).astype(np.float32)
+        return np.stack(pixels).astype(np.float32), np.stack(masks).astype(np.float32), indices
 
 
 def split(data: Path, val: Path | None, config: TrainConfig, progress: bool):
@@ -147,7 +177,8 @@ def split(data: Path, val: Path | None, config: TrainConfig, progress: bool):
 
 def saliency_loss(logits: list, target, side_weight: float, hard_negatives: float = 0.0):
     """BCE + soft IoU + hard-negative BCE on the final map, plus ``side_weight`` × the same on
-    each side output.
+    each side output: the batch's loss, and (detached) each crop's, which hard-frame mining
+    weighs frames by.
 
     The IoU term is taken over the crops that hold a target only: on an empty crop it would
     be ``Σp / (Σp + 1)``, whose gradient is steepest exactly when the response is already
@@ -170,18 +201,25 @@ def saliency_loss(logits: list, target, side_weight: float, hard_negatives: floa
     def one(logit):
         cross_entropy = F.binary_cross_entropy_with_logits(logit, target, reduction="none")
         loss = cross_entropy.mean()
+        per_crop = cross_entropy.detach().mean((1, 2, 3))
         if mined:
-            background = (cross_entropy * clutter).flatten(1)
-            loss = loss + background.topk(mined, dim=1).values.mean()
+            hardest = (cross_entropy * clutter).flatten(1).topk(mined, dim=1).values
+            loss = loss + hardest.mean()
+            per_crop = per_crop + hardest.detach().mean(1)
         if has_target.any():
             probability, truth = logit[has_target].sigmoid(), target[has_target]
             intersection = (probability * truth).sum((1, 2, 3))
             union = (probability + truth).sum((1, 2, 3)) - intersection
-            loss = loss + (1.0 - (intersection + 1.0) / (union + 1.0)).mean()
-        return loss
+            iou = 1.0 - (intersection + 1.0) / (union + 1.0)
+            loss = loss + iou.mean()
+            per_crop[has_target] += iou.detach()
+        return loss, per_crop
 
-    final, *sides = logits
-    return one(final) + side_weight * sum(one(side) for side in sides)
+    (loss, per_crop), *sides = (one(logit) for logit in logits)
+    for side_loss, side_per_crop in sides:
+        loss = loss + side_weight * side_loss
+        per_crop = per_crop + side_weight * side_per_crop
+    return loss, per_crop
 
 
 def learning_rate(step: int, total: int, config: TrainConfig) -> float:
@@ -258,11 +296,13 @@ def train(
             for step in range(epoch * config.steps_per_epoch, (epoch + 1) * config.steps_per_epoch):
                 for group in optimiser.param_groups:
                     group["lr"] = learning_rate(step, total, config)
+                pixels, masks, indices = train_frames.batch(config, rng)
                 pixels, masks = (
-                    torch.from_numpy(a).to(device) for a in train_frames.batch(config, rng)
+                    torch.from_numpy(pixels).to(device),
+                    torch.from_numpy(masks).to(device),
                 )
                 mining = step >= config.hard_negatives_from * total
-                loss = saliency_loss(
+                loss, per_crop = saliency_loss(
                     network(normalise(pixels)),
                     masks,
                     config.side_weight,
@@ -271,6 +311,7 @@ def train(
                 optimiser.zero_grad(set_to_none=True)
                 loss.backward()
                 optimiser.step()
+                train_frames.remember(indices, per_crop.cpu().numpy())
                 losses.append(loss.item())
                 bar.update(task, advance=1, description=f"training (loss {losses[-1]:.3f})")
             row = {
@@ -366,6 +407,7 @@ def _save(out, checkpoint_path, config, frames, start, network, optimiser, histo
             "network": network.state_dict(),
             "optimiser": optimiser.state_dict(),
             "history": history,
+            "frame_losses": torch.from_numpy(frames.losses),
         },
         buffer,
     )
@@ -404,6 +446,8 @@ def _restore(checkpoint_path, config, frames, start, network, optimiser) -> list
         )
     network.load_state_dict(state["network"])
     optimiser.load_state_dict(state["optimiser"])
+    if "frame_losses" in state:  # checkpoints from before hard-frame mining have none
+        frames.losses = state["frame_losses"].numpy().copy()
     return list(state["history"])
 
 
