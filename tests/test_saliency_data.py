@@ -51,6 +51,16 @@ def test_generation_is_deterministic_and_refuses_a_full_folder(dataset, tmp_path
         generate_dataset(again, 8, 5, looks=1, progress=False)
 
 
+@pytest.mark.parametrize(("looks", "sceneries", "distinct"), [(12, 4, 4), (12, 24, 12), (3, 2, 2)])
+def test_looks_share_out_the_sceneries_asked_for(looks, sceneries, distinct):
+    """Each scenery seed is its own terrain and clouds: as many as asked, at most one a look,
+    every one of them used."""
+    from skydodge.perception.saliency.data import _draw_looks
+
+    drawn = _draw_looks(looks, ["clear", "dusk"], np.random.default_rng(0), sceneries)
+    assert len(drawn) == looks and len({look.scenery_seed for look in drawn}) == distinct
+
+
 def test_eval_writes_every_key_and_a_plot(dataset, tmp_path):
     out, plot = tmp_path / "eval.json", tmp_path / "pr.png"
     args = ["detector", "eval", "--data", str(dataset), "--method", "tophat", "--method", "sr"]

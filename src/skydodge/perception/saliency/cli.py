@@ -57,6 +57,10 @@ def data_generate(
     looks: Annotated[
         int, typer.Option(min=1, help="Renderers (preset, weather, sensor), each ~1 s to build.")
     ] = 12,
+    sceneries: Annotated[
+        int,
+        typer.Option(min=1, help="Distinct ground and cloud textures, shared out over the looks."),
+    ] = 4,
     empty_fraction: Annotated[
         float, typer.Option(min=0.0, max=1.0, help="Share of frames without an obstacle.")
     ] = 0.15,
@@ -64,7 +68,9 @@ def data_generate(
     """Render random encounter frames with exact masks into the salient-object layout."""
     from skydodge.perception.saliency.data import generate_dataset
 
-    generate_dataset(out, count, seed, preset, looks, empty_fraction, progress=True)
+    generate_dataset(
+        out, count, seed, preset, looks, empty_fraction, progress=True, sceneries=sceneries
+    )
     console.print(f"wrote {count} frames to {out}")
 
 

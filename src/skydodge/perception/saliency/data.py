@@ -26,7 +26,10 @@ Generation (:func:`generate_dataset`) flies random encounters and renders frames
   learn that empty sky, clouds, sun and ground hold no obstacle;
 * each frame is rendered under one of a few *looks*: a lighting preset with its cloud cover,
   visibility, sun azimuth, exposure, sensor noise and optical blur drawn at random, and one of
-  a handful of scenery seeds (renderers are reused: building one costs up to two seconds).
+  ``sceneries`` scenery seeds, each its own ground and cloud textures (renderers are reused:
+  building one costs up to two seconds). Four, the default, keeps the renderer's texture cache
+  warm; a training set wants more: a network that has seen four terrains learns to find
+  targets against those four, and misses them against a fifth (``models/detector_cnn.md``).
 
 Images are written as PNG, losslessly: JPEG at one fixed quality would stamp the same
 compression artefacts on every frame, a cue real footage does not share; compression belongs
@@ -229,7 +232,7 @@ ENCOUNTER_CHUNK = 128  # encounters flown at once (bounds the memory of the reco
 FRAMES_PER_ENCOUNTER = 4  # on average: more encounters, more geometries and more close passes
 CAMERA_PITCH_DEG = 6.0  # random camera pitch jitter, ± (airframe motion, gimbal)
 CAMERA_ROLL_DEG = 4.0  # random camera roll jitter, standard deviation
-SCENERY_SEEDS = 4  # distinct ground and cloud textures (the renderer caches four)
+SCENERY_SEEDS = 4  # distinct ground and cloud textures by default (the renderer caches four)
 
 
 @dataclass(frozen=True)
@@ -260,6 +263,7 @@ def generate_dataset(
     looks: int = 12,
     empty_fraction: float = 0.15,
     progress: bool = True,
+    sceneries: int = SCENERY_SEEDS,
 ) -> Path:
     """Render ``count`` random frames into the dataset layout under ``out`` (module doc)."""
     from skydodge.sim.render import PRESETS, Renderer
@@ -269,10 +273,10 @@ def generate_dataset(
     unknown = sorted(set(presets) - set(PRESETS))
     if unknown:
         raise PerceptionError(f"unknown presets {unknown}; choose from {', '.join(PRESETS)}")
-    if seed < 0 or count < 1 or looks < 1 or not 0.0 <= empty_fraction <= 1.0:
+    if seed < 0 or count < 1 or looks < 1 or sceneries < 1 or not 0.0 <= empty_fraction <= 1.0:
         raise PerceptionError(
-            "need seed ≥ 0, count ≥ 1, looks ≥ 1 and 0 ≤ empty_fraction ≤ 1; got "
-            f"{seed}, {count}, {looks}, {empty_fraction}"
+            "need seed ≥ 0, count ≥ 1, looks ≥ 1, sceneries ≥ 1 and 0 ≤ empty_fraction ≤ 1; got "
+            f"{seed}, {count}, {looks}, {sceneries}, {empty_fraction}"
         )
     for folder in (out / "Image", out / "Mask"):
         if folder.is_dir() and any(folder.iterdir()):
@@ -280,7 +284,7 @@ def generate_dataset(
 
     streams = np.random.SeedSequence([seed, 0x5A11E7C]).spawn(2)
     frames = _draw_frames(count, empty_fraction, np.random.default_rng(streams[0]), seed, looks)
-    look_list = _draw_looks(looks, presets, np.random.default_rng(streams[1]))
+    look_list = _draw_looks(looks, presets, np.random.default_rng(streams[1]), sceneries)
     records = []
     with Progress(disable=not progress) as bar:
         task = bar.add_task(f"rendering {out}", total=count)
@@ -310,10 +314,12 @@ def _camera():
     return PinholeCamera()
 
 
-def _draw_looks(count: int, presets: list[str], rng: np.random.Generator) -> list[Look]:
+def _draw_looks(
+    count: int, presets: list[str], rng: np.random.Generator, sceneries: int
+) -> list[Look]:
     from skydodge.sim.render import PRESETS, RenderConfig
 
-    scenery = rng.integers(2**31, size=min(count, SCENERY_SEEDS))
+    scenery = rng.integers(2**31, size=min(count, sceneries))
     result = []
     for index in range(count):
         # Every preset gets a look before any gets a second one.
