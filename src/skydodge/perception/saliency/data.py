@@ -28,8 +28,8 @@ Generation (:func:`generate_dataset`) flies random encounters and renders frames
   visibility, sun azimuth, exposure, sensor noise and optical blur drawn at random, and one of
   ``sceneries`` scenery seeds, each its own ground and cloud textures (renderers are reused:
   building one costs up to two seconds). Four, the default, keeps the renderer's texture cache
-  warm; a training set wants more: a network that has seen four terrains learns to find
-  targets against those four, and misses them against a fifth (``models/detector_cnn.md``).
+  warm; more give a training set more terrain to learn the ground from (for the shipped CNN,
+  24 instead of 4 changed nothing on validation: ``models/detector_cnn.md``).
 
 Images are written as PNG, losslessly: JPEG at one fixed quality would stamp the same
 compression artefacts on every frame, a cue real footage does not share; compression belongs

@@ -30,7 +30,10 @@ that were): frame-level hard-example mining. The network under-fits targets agai
 on its own training frames (``models/detector_cnn.md``), and a uniform draw shows it the few it
 gets wrong no more often than the many it already gets right. The rest of the batch stays
 uniform, so every frame is still seen; with ``hard_frames`` 0 the draws are exactly those of a
-run without it. The frames' losses are part of the checkpoint, so a resume stays exact.
+run without it. The frames' losses are part of the checkpoint, so a resume stays exact. What
+it did for the shipped CNN's recipe (``models/detector_cnn.md``): half of each batch so drawn
+fitted its own training frames better (Pd 0.60 → 0.62, on targets of over 100 px below the
+horizon 0.88 → 0.94) and changed nothing on the validation frames, which show other terrain.
 
 *Learning rate*: linear warm-up, then a cosine decay to 2% of the peak, AdamW.
 
