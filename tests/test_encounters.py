@@ -134,5 +134,19 @@ def test_invalid_generator_config_is_rejected():
 
 @pytest.mark.parametrize("name", ["standard", "smoke", "validation", "heldout", "tracking"])
 def test_shipped_suites_are_reproduced_by_their_seed_and_generator(name):
+    """Every field as shipped, the numbers to a few ulp: NumPy's vectorised sines and cosines
+    may differ in the last bit from one CPU to another."""
     shipped = resolve_suite(name)
-    assert shipped == generate_suite(name, len(shipped), shipped.seed, shipped.generator)
+    again = generate_suite(name, len(shipped), shipped.seed, shipped.generator)
+    assert _numbers_approx(again.model_dump(mode="json")) == shipped.model_dump(mode="json")
+
+
+def _numbers_approx(value):
+    """``value`` with every float wrapped in ``pytest.approx`` (nested dicts and lists)."""
+    if isinstance(value, dict):
+        return {key: _numbers_approx(item) for key, item in value.items()}
+    if isinstance(value, list):
+        return [_numbers_approx(item) for item in value]
+    if isinstance(value, float):
+        return pytest.approx(value, rel=1e-12, abs=1e-12)
+    return value
