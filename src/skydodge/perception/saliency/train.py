@@ -219,10 +219,10 @@ def saliency_loss(logits: list, target, side_weight: float, hard_negatives: floa
         return loss, per_crop
 
     (loss, per_crop), *sides = (one(logit) for logit in logits)
-    for side_loss, side_per_crop in sides:
-        loss = loss + side_weight * side_loss
-        per_crop = per_crop + side_weight * side_per_crop
-    return loss, per_crop
+    return (
+        loss + side_weight * sum(side[0] for side in sides),
+        per_crop + side_weight * sum(side[1] for side in sides),
+    )
 
 
 def learning_rate(step: int, total: int, config: TrainConfig) -> float:
