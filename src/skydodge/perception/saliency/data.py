@@ -29,7 +29,7 @@ Generation (:func:`generate_dataset`) flies random encounters and renders frames
   ``sceneries`` scenery seeds, each its own ground and cloud textures (renderers are reused:
   building one costs up to two seconds). Four, the default, keeps the renderer's texture cache
   warm; more give a training set more terrain to learn the ground from (for the shipped CNN,
-  24 instead of 4 changed nothing on validation: ``models/detector_cnn.md``).
+  24 instead of 4 left validation's Pd as it was, to one target: ``models/detector_cnn.md``).
 
 Images are written as PNG, losslessly: JPEG at one fixed quality would stamp the same
 compression artefacts on every frame, a cue real footage does not share; compression belongs

@@ -33,7 +33,8 @@ uniform, so every frame is still seen; with ``hard_frames`` 0 the draws are exac
 run without it. The frames' losses are part of the checkpoint, so a resume stays exact. What
 it did for the shipped CNN's recipe (``models/detector_cnn.md``): half of each batch so drawn
 fitted its own training frames better (Pd 0.60 → 0.62, on targets of over 100 px below the
-horizon 0.88 → 0.94) and changed nothing on the validation frames, which show other terrain.
+horizon 0.88 → 0.94), and on the validation frames, which show other terrain, it found just
+what it found before (Pd in every band), with two more false alarms in 300 frames.
 
 *Learning rate*: linear warm-up, then a cosine decay to 2% of the peak, AdamW.
 
