@@ -72,6 +72,10 @@ def test_eval_writes_every_key_and_a_plot(dataset, tmp_path):
     assert set(tophat["by_size"]) == {"none", "<10", "10-100", ">100"}
     assert tophat["frames"] == 8 and tophat["by_size"]["none"]["frames"] >= 2  # + any out of view
     assert cv2.imread(str(plot)) is not None
+    paired = sr["paired_with_first"]["all"]  # target by target, against the first method
+    assert "paired_with_first" not in tophat and paired["targets"] == tophat["obstacle_frames"]
+    assert (paired["both"] + paired["only_first"]) / paired["targets"] == tophat["Pd"]
+    assert (paired["both"] + paired["only_other"]) / paired["targets"] == sr["Pd"]
 
 
 def write(path, image):

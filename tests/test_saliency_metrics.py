@@ -1,13 +1,17 @@
+import math
 import warnings
 
 import numpy as np
 import pytest
 from py_sod_metrics import MAE, Emeasure, Fmeasure, Smeasure
 
+from skydodge.perception import PerceptionError
 from skydodge.perception.saliency.metrics import (
+    FrameScore,
     SaliencyEvaluator,
     Truth,
     find_blobs,
+    paired_detections,
     score_frame,
 )
 from skydodge.perception.saliency.size import SizeCalibration
@@ -155,3 +159,31 @@ def test_targets_above_and_below_the_horizon_are_scored_apart_where_it_is_known(
     unknown = SaliencyEvaluator()
     unknown.step(hit, target_mask())
     assert "by_horizon" not in unknown.results("real")
+
+
+def scores(bands_and_hits):
+    return [FrameScore(band, hit, 0, None, None) for band, hit in bands_and_hits]
+
+
+def test_paired_detections_count_target_by_target_with_the_exact_sign_test():
+    """Model B finds 20 targets of >= 10 px that A misses, A 4 that B misses: the sign test's
+    two-sided p is twice the binomial tail P(X <= 4 | n = 24, 1/2). Small targets and frames
+    without an obstacle count only in "all" and nowhere, respectively."""
+    a = [("10-100", True)] * 30 + [(">100", True)] * 4 + [("10-100", False)] * 20
+    b = [("10-100", True)] * 30 + [(">100", False)] * 4 + [("10-100", True)] * 20
+    a += [("10-100", False)] * 5 + [("<10", True)] * 3 + [("none", False)] * 7
+    b += [("10-100", False)] * 5 + [("<10", False)] * 3 + [("none", False)] * 7
+    paired = paired_detections(scores(a), scores(b))
+    big = paired[">=10"]
+    assert (big["targets"], big["both"], big["only_first"], big["only_other"]) == (59, 30, 4, 20)
+    assert big["neither"] == 5
+    tail = sum(math.comb(24, k) for k in range(5)) / 2**24
+    assert big["p_value"] == pytest.approx(2 * tail, rel=1e-9)
+    assert paired["all"]["targets"] == 62 and paired["all"]["only_first"] == 7
+    equal = paired_detections(scores(a[:30]), scores(b[:30]))[">=10"]
+    assert equal["only_first"] == equal["only_other"] == 0 and equal["p_value"] == 1.0
+
+
+def test_paired_detections_refuse_scores_of_different_frames():
+    with pytest.raises(PerceptionError, match="same frames"):
+        paired_detections(scores([("<10", True)]), scores([("none", False)]))

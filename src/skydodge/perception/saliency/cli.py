@@ -90,10 +90,12 @@ def detector_eval(
 ) -> None:
     """Score detectors on a dataset: SOD metrics and detection metrics, overall and by size.
 
-    The JSON holds one object per method (a list of them for several methods).
+    The JSON holds one object per method (a list of them for several methods). With several,
+    each after the first also holds ``paired_with_first``: which targets it and the first find
+    (``metrics.paired_detections``), the comparison that tells two close models apart.
     """
     from skydodge.perception.saliency.data import SaliencyDataset
-    from skydodge.perception.saliency.metrics import SaliencyEvaluator
+    from skydodge.perception.saliency.metrics import SaliencyEvaluator, paired_detections
 
     dataset = SaliencyDataset(data)
     detectors = _detectors(method, weights or [])
@@ -105,9 +107,12 @@ def detector_eval(
             above = (sample.meta or {}).get("above_horizon")
             evaluator.step(detector.predict(sample.image), sample.mask, above)
     results = [e.results(d.name) for d, e in zip(detectors, evaluators, strict=True)]
+    for evaluator, result in zip(evaluators[1:], results[1:], strict=True):
+        result["paired_with_first"] = paired_detections(evaluators[0].scores, evaluator.scores)
     payload = results[0] if len(results) == 1 else results
     atomic_write_text(json_out, json.dumps(payload, indent=1))
     print_results(results, f"{data} ({len(frames)} frames)")
+    print_paired(results)
     write_comparison(results, plot, markdown)
     console.print(f"wrote {json_out}")
 
@@ -350,6 +355,25 @@ def print_results(results: list[dict], title: str) -> None:
             cells = [_cell(group.get(key)) for group in groups.values()]
             table.add_row(key, *cells)
         console.print(table)
+
+
+def print_paired(results: list[dict]) -> None:
+    """Each method after the first against the first, target by target."""
+    if len(results) < 2:
+        return
+    first = f"1 ({results[0]['method']})"
+    table = Table(title=f"targets found, each method against method {first}")
+    for column in ("method", "targets", "both", f"only {first}", "only this", "neither", "p"):
+        table.add_column(column, justify="left" if column == "method" else "right")
+    for number, result in enumerate(results[1:], start=2):
+        for group, counts in result["paired_with_first"].items():
+            table.add_row(
+                f"{number} ({result['method']}), {group}",
+                *(str(counts[key]) for key in ("targets", "both", "only_first", "only_other")),
+                str(counts["neither"]),
+                f"{counts['p_value']:.3g}",
+            )
+    console.print(table)
 
 
 def _cell(value: float | None) -> str:

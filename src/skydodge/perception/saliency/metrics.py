@@ -33,6 +33,10 @@ and ``none`` (no obstacle: frames and false alarms only). Where a frame's metada
 the target is above the horizon (simulated data: ``meta.jsonl``'s ``above_horizon``), the
 detection metrics are split by that too (``by_horizon``, with ``Pd`` per size band): a target
 against the sky and one against the ground are different problems.
+
+Two detectors scored on the same frames can be compared target by target
+(:func:`paired_detections`): what tells close models apart is the targets one finds and the
+other misses.
 """
 
 from __future__ import annotations
@@ -61,6 +65,7 @@ if TYPE_CHECKING:
 BETA2 = 0.3
 GROW_PX = 3
 SIZE_BANDS = ("<10", "10-100", ">100")  # O < 10, 10 ≤ O ≤ 100, O > 100 (pixels)
+PAIRED_GROUPS = {"all": SIZE_BANDS, ">=10": ("10-100", ">100")}  # ≥ 10 px: the Pd bar's
 
 
 def size_band(pixels: int) -> str:
@@ -287,6 +292,39 @@ class SaliencyEvaluator:
             "centroid_err_px": _mean([s.centroid_err_px for s in detected]),
             "O_rel_err": _mean([s.o_rel_err for s in detected]),
         }
+
+
+def paired_detections(first: list[FrameScore], other: list[FrameScore]) -> dict[str, Any]:
+    """Two detectors' detections of the same targets, target by target: how many both find,
+    only one finds (``only_first``, ``only_other``), neither; overall and for targets of
+    ≥ 10 px, with ``p_value``, the exact two-sided sign test of the targets only one finds
+    (McNemar's exact test).
+
+    Why paired: two close models differ on a validation set by a few targets, less than the
+    sampling error of either's Pd, yet most targets are found, or missed, by both. Only the
+    targets one of them finds and the other does not tell them apart, and if the two were
+    equally good, each of those would be either's with probability ½. ``first`` and ``other``
+    must score the same frames, in order."""
+    from scipy.stats import binomtest
+
+    if [s.band for s in first] != [s.band for s in other]:
+        raise PerceptionError("a paired comparison needs two detectors' scores of the same frames")
+    pairs = [(a.detected, b.detected) for a, b in zip(first, other, strict=True)]
+    paired = {}
+    for name, bands in PAIRED_GROUPS.items():
+        chosen = [p for p, s in zip(pairs, first, strict=True) if s.band in bands]
+        only_first = sum(a and not b for a, b in chosen)
+        only_other = sum(b and not a for a, b in chosen)
+        discordant = only_first + only_other
+        paired[name] = {
+            "targets": len(chosen),
+            "both": sum(a and b for a, b in chosen),
+            "only_first": only_first,
+            "only_other": only_other,
+            "neither": sum(not (a or b) for a, b in chosen),
+            "p_value": float(binomtest(only_other, discordant).pvalue) if discordant else 1.0,
+        }
+    return paired
 
 
 def _mean(values: list) -> float | None:
