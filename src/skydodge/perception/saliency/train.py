@@ -31,10 +31,11 @@ on its own training frames (``models/detector_cnn.md``), and a uniform draw show
 gets wrong no more often than the many it already gets right. The rest of the batch stays
 uniform, so every frame is still seen; with ``hard_frames`` 0 the draws are exactly those of a
 run without it. The frames' losses are part of the checkpoint, so a resume stays exact. What
-it did for the shipped CNN's recipe (``models/detector_cnn.md``): half of each batch so drawn
-fitted its own training frames better (Pd 0.60 → 0.62, on targets of over 100 px below the
-horizon 0.88 → 0.94), and on the validation frames, which show other terrain, it found just
-what it found before (Pd in every band), with two more false alarms in 300 frames.
+it did as the shipped CNN's third stage (``models/detector_cnn.md``): half of each batch so
+drawn fitted its own training frames better (Pd 0.60 → 0.62, on targets of over 100 px below
+the horizon 0.88 → 0.94), and on 2000 validation frames of other terrain it found 20 targets
+of ≥ 10 px that the second stage missed, against 4 the other way (Pd 0.87 → 0.89), with false
+alarms 0.006 → 0.009 per frame.
 
 *Learning rate*: linear warm-up, then a cosine decay to 2% of the peak, AdamW.
 
