@@ -65,7 +65,7 @@ if TYPE_CHECKING:
 BETA2 = 0.3
 GROW_PX = 3
 SIZE_BANDS = ("<10", "10-100", ">100")  # O < 10, 10 ≤ O ≤ 100, O > 100 (pixels)
-PAIRED_GROUPS = {"all": SIZE_BANDS, ">=10": ("10-100", ">100")}  # ≥ 10 px: the Pd bar's
+PAIRED_GROUPS = {"all": SIZE_BANDS, ">=10": SIZE_BANDS[1:]}  # ≥ 10 px: the Pd bar's
 
 
 def size_band(pixels: int) -> str:
@@ -309,10 +309,11 @@ def paired_detections(first: list[FrameScore], other: list[FrameScore]) -> dict[
 
     if [s.band for s in first] != [s.band for s in other]:
         raise PerceptionError("a paired comparison needs two detectors' scores of the same frames")
-    pairs = [(a.detected, b.detected) for a, b in zip(first, other, strict=True)]
     paired = {}
     for name, bands in PAIRED_GROUPS.items():
-        chosen = [p for p, s in zip(pairs, first, strict=True) if s.band in bands]
+        chosen = [
+            (a.detected, b.detected) for a, b in zip(first, other, strict=True) if a.band in bands
+        ]
         only_first = sum(a and not b for a, b in chosen)
         only_other = sum(b and not a for a, b in chosen)
         discordant = only_first + only_other
