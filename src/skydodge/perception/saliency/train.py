@@ -347,7 +347,7 @@ def validate(network, frames: Frames, device) -> dict[str, float]:
     import torch
 
     from skydodge.perception.saliency.infer import network_input
-    from skydodge.perception.saliency.metrics import SaliencyEvaluator
+    from skydodge.perception.saliency.metrics import SIZE_BANDS, SaliencyEvaluator
     from skydodge.perception.saliency.models import PixelsToSaliency
 
     evaluator = SaliencyEvaluator()
@@ -360,17 +360,16 @@ def validate(network, frames: Frames, device) -> dict[str, float]:
             evaluator.step(saliency.cpu().numpy(), mask)
     network.train()
     results = evaluator.results("validation")
-    mid = results["by_size"]["10-100"]
-    large = results["by_size"][">100"]
     return {
         "val_maxF": results["maxF"],
         "val_Pd": results["Pd"],
-        "val_Pd_10px": _weighted_pd(mid, large),
+        "val_Pd_10px": _weighted_pd([results["by_size"][band] for band in SIZE_BANDS[1:]]),
         "val_FA_per_image": results["FA_per_image"],
     }
 
 
-def _weighted_pd(*groups: dict) -> float:
+def _weighted_pd(groups: list[dict]) -> float:
+    """Pd over the targets of several size bands, each band weighted by its frames."""
     frames = sum(group["frames"] for group in groups)
     if not frames:
         return float("nan")
