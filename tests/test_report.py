@@ -118,7 +118,7 @@ def results(tmp_path):
     detectors = [detector_result("cnn", 0.6), detector_result("tophat", 0.3)]
     (root / "detector" / "all.json").write_text(json.dumps(detectors))
     tracking = {"method": "cnn", "suite": "tracking", "track_held": 0.875, "pred_rmse_px": 1.234}
-    tracking |= {"pred_rmse_hold_px": 2.5, "pred_rmse_drop30_px": 1.75}
+    tracking |= {"pred_err_median_px": 0.5, "pred_rmse_hold_px": 2.5, "pred_rmse_drop30_px": 1.75}
     tracking |= {"ttc_rel_err_median": 0.2, "false_tracks_per_min": 0.5}
     tracking |= {"by_kind": {"bird": {"track_held": 0.5, "pred_rmse_px": 9.0}}}
     (root / "tracking" / "cnn.json").write_text(json.dumps(tracking))
@@ -139,7 +139,7 @@ def test_the_report_holds_every_table_with_its_numbers(results, tmp_path):
     write_report(results, out)
     text = (out / "report.md").read_text()
     assert "| cnn | 0.600 | 0.300 |" in text and "| tophat | 0.300 | 0.150 |" in text
-    assert "| cnn | tracking | 87.5% | 1.23 | 2.50 | 1.75 | 20.0% | 0.50 |" in text
+    assert "| cnn | tracking | 87.5% | 1.23 | 0.50 | 2.50 | 1.75 | 20.0% | 0.50 |" in text
     assert "| cnn, bird | tracking | 50.0% | 9.00 |" in text  # each intruder kind's figures
     assert "| rbf-ac | 20,000, 20,000, 20,000 | 20,000 | 2.00 | 95% | 97% |" in text
     assert "Non-learning references on the evaluation suite: unequipped 0.0%" in text

@@ -51,6 +51,8 @@ def test_a_replayed_recording_gives_the_evaluation_s_figures_and_other_settings_
     assert result.exit_code == 0, result.output
     assert figures(replayed) == figures(evaluated)  # exactly: same detections, seeds, settings
     assert figures(replayed)["frames"] == 102 and figures(replayed)["method"] == "truth-noise"
+    median, p95 = figures(evaluated)["pred_err_median_px"], figures(evaluated)["pred_err_p95_px"]
+    assert 0 < median < p95  # of the prediction errors, whose RMSE is pred_rmse_px
     by_size = figures(evaluated)["ttc_by_size"]  # τ's error per target size band
     assert sum(band["ttc_frames"] for band in by_size.values()) == figures(evaluated)["ttc_frames"]
     assert set(by_size) <= {"<10", "10-100", ">100"} and len(by_size) >= 2

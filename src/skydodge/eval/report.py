@@ -231,6 +231,7 @@ def detector_claim(methods: list[dict]) -> str:
 TRACKING_COLUMNS = {  # key: (heading, format)
     "track_held": ("track held", "pct"),
     "pred_rmse_px": ("prediction RMSE (px)", "num"),
+    "pred_err_median_px": ("median error (px)", "num"),
     "pred_rmse_hold_px": ("hold-last RMSE (px)", "num"),
     "pred_rmse_drop30_px": ("RMSE with drops (px)", "num"),
     "ttc_rel_err_median": ("TTC median rel. error", "pct"),

@@ -18,6 +18,12 @@ sees every frame, and one from which ``drop_fraction`` of the frames are taken a
     ``pred_frames_cut``. ``pred_rmse_hold_px`` is the same, on the same frames, for holding the
     last raw detection, ``pred_rmse_ratio`` the first over the second (below 1: the filter
     beats holding).
+``pred_err_median_px``, ``pred_err_p95_px``
+    the median and 95th percentile of the same errors. The RMSE is the issue's figure, but a
+    few frames carry most of its square: near the closest approach, a track whose τ is
+    underestimated predicts the target's path bending off the image (on the 100
+    ``validation`` encounters with the stage-3 CNN, the worst 10 of 2244 frames carry half of
+    it); the percentiles say how well the rest is predicted.
 ``pred_rmse_drop30_px``
     ``pred_rmse_px`` of the observer that lost ``drop_fraction`` of its frames.
 ``ttc_rel_err_median``
@@ -353,6 +359,7 @@ class TrackingEvaluation:
             return float(np.sqrt(np.mean(self.errors[name]))) if self.errors[name] else None
 
         track, hold = rmse("track"), rmse("hold")
+        errors = np.sqrt(self.errors["track"])
         minutes = self.frames * self.config.dt / 60
         median_ttc = np.median(self.ttc_errors) if self.ttc_errors else None
         by_kind = {kind: self.by_kind[kind].results() for kind in sorted(self.by_kind)}
@@ -362,6 +369,8 @@ class TrackingEvaluation:
             "pred_rmse_px": track,
             "pred_rmse_hold_px": hold,
             "pred_rmse_ratio": track / hold if track is not None and hold else None,
+            "pred_err_median_px": float(np.median(errors)) if errors.size else None,
+            "pred_err_p95_px": float(np.percentile(errors, 95)) if errors.size else None,
             "pred_rmse_drop30_px": rmse("drop"),
             "ttc_rel_err_median": _finite(median_ttc),
             "ttc_not_closing_share": 1.0 - float(np.mean(self.ttc_closing))
