@@ -65,7 +65,8 @@ if TYPE_CHECKING:
 BETA2 = 0.3
 GROW_PX = 3
 SIZE_BANDS = ("<10", "10-100", ">100")  # O < 10, 10 ≤ O ≤ 100, O > 100 (pixels)
-PAIRED_GROUPS = {"all": SIZE_BANDS, ">=10": SIZE_BANDS[1:]}  # ≥ 10 px: the Pd bar's
+BANDS_FROM_10PX = SIZE_BANDS[1:]  # the targets of ≥ 10 px, which the Pd bar is set on
+PAIRED_GROUPS = {"all": SIZE_BANDS, ">=10": BANDS_FROM_10PX}
 
 
 def size_band(pixels: int) -> str:

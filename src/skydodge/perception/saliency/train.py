@@ -347,7 +347,7 @@ def validate(network, frames: Frames, device) -> dict[str, float]:
     import torch
 
     from skydodge.perception.saliency.infer import network_input
-    from skydodge.perception.saliency.metrics import SIZE_BANDS, SaliencyEvaluator
+    from skydodge.perception.saliency.metrics import BANDS_FROM_10PX, SaliencyEvaluator
     from skydodge.perception.saliency.models import PixelsToSaliency
 
     evaluator = SaliencyEvaluator()
@@ -363,7 +363,7 @@ def validate(network, frames: Frames, device) -> dict[str, float]:
     return {
         "val_maxF": results["maxF"],
         "val_Pd": results["Pd"],
-        "val_Pd_10px": _weighted_pd([results["by_size"][band] for band in SIZE_BANDS[1:]]),
+        "val_Pd_10px": _weighted_pd([results["by_size"][band] for band in BANDS_FROM_10PX]),
         "val_FA_per_image": results["FA_per_image"],
     }
 
