@@ -1,4 +1,6 @@
 import math
+import subprocess
+import sys
 import warnings
 
 import numpy as np
@@ -69,6 +71,17 @@ def test_an_object_on_the_right_edge_has_a_finite_s_measure():
     evaluator = SaliencyEvaluator()
     evaluator.step(mask.astype(np.float32), mask)
     assert np.isfinite(evaluator.results("edge")["Sm"])
+
+
+def test_the_tracker_does_not_import_pysodmetrics():
+    """Only an evaluation pays for pysodmetrics (and scikit-learn through it): the tracker and
+    the size calibration use the detection rules and size bands of ``metrics``, not its
+    standard metrics."""
+    probe = "import sys, skydodge.perception.tracked; print('py_sod_metrics' in sys.modules)"
+    loaded = subprocess.run(
+        [sys.executable, "-c", probe], capture_output=True, text=True, check=True
+    )
+    assert loaded.stdout.strip() == "False"
 
 
 def target_mask():

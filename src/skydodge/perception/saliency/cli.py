@@ -330,8 +330,11 @@ METRICS += ("centroid_err_px", "O_rel_err")
 def markdown_table(results: list[dict]) -> str:
     """Every method (rows) by every metric overall, then max-F and Pd per size band and the
     false alarms on frames without an obstacle."""
-    bands = ("<10", "10-100", ">100")  # metrics.SIZE_BANDS, whose import costs `report` 3 s
-    banded = [(key, band) for key in ("maxF", "Pd") for band in bands] + [("FA_per_image", "none")]
+    from skydodge.perception.saliency.metrics import SIZE_BANDS
+
+    banded = [(key, band) for key in ("maxF", "Pd") for band in SIZE_BANDS] + [
+        ("FA_per_image", "none")
+    ]
     header = ["method", *METRICS, *(f"{key} ({band})" for key, band in banded)]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for result in results:

@@ -5,8 +5,9 @@ per-image stretching here: a detector that is sure of nothing should be scored a
 max-F, mean-F (the maximum and mean over the 256 thresholds of the dataset-averaged F curve)
 and adaptive F (threshold twice the map's mean), all with β² = 0.3; MAE; S-measure; E-measure
 (``Em`` is the mean over thresholds). They need an object, so they are averaged over the
-frames that have one; an object touching the right or bottom edge gets a finite S-measure
-(:class:`_Smeasure`).
+frames that have one (``standard.py`` computes them, imported only when an evaluator is made:
+pysodmetrics brings scikit-learn, 3 s of imports that the tracker, which needs only this
+module's size bands and blob rules, should not pay).
 
 Detection metrics judge what the rest of the pipeline will use — one blob, its centroid and its
 pixel count ``O`` — from the map alone:
@@ -42,19 +43,10 @@ other misses.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from py_sod_metrics import (
-    MAE,
-    Emeasure,
-    FmeasureHandler,
-    FmeasureV2,
-    PrecisionHandler,
-    RecallHandler,
-    Smeasure,
-)
 
 from skydodge.perception import PerceptionError
 from skydodge.perception.obstacle import label_blobs
@@ -62,7 +54,6 @@ from skydodge.perception.obstacle import label_blobs
 if TYPE_CHECKING:
     from skydodge.perception.saliency.size import SizeCalibration
 
-BETA2 = 0.3
 GROW_PX = 3
 SIZE_BANDS = ("<10", "10-100", ">100")  # O < 10, 10 ≤ O ≤ 100, O > 100 (pixels)
 BANDS_FROM_10PX = SIZE_BANDS[1:]  # the targets of ≥ 10 px, which the Pd bar is set on
@@ -172,61 +163,6 @@ def score_frame(
     )
 
 
-class _Smeasure(Smeasure):
-    """pysodmetrics' S-measure, except that an empty quadrant (the object's centroid on the
-    right or bottom edge of the image) adds nothing, as its zero weight says, instead of NaN."""
-
-    def ssim(self, pred: np.ndarray, gt: np.ndarray) -> float:
-        return super().ssim(pred, gt) if pred.size else 0.0
-
-
-@dataclass
-class _Standard:
-    """pysodmetrics accumulators for one group of frames."""
-
-    fmeasure: FmeasureV2 = field(
-        default_factory=lambda: FmeasureV2(
-            {
-                "f": FmeasureHandler(with_dynamic=True, with_adaptive=True, beta=BETA2),
-                "p": PrecisionHandler(with_dynamic=True, with_adaptive=False),
-                "r": RecallHandler(with_dynamic=True, with_adaptive=False),
-            }
-        )
-    )
-    mae: MAE = field(default_factory=MAE)
-    sm: Smeasure = field(default_factory=_Smeasure)
-    em: Emeasure = field(default_factory=Emeasure)
-    frames: int = 0
-
-    def step(self, saliency: np.ndarray, mask: np.ndarray) -> None:
-        for metric in (self.fmeasure, self.mae, self.sm, self.em):
-            metric.step(saliency, mask, normalize=False)
-        self.frames += 1
-
-    def results(self) -> dict[str, Any]:
-        if not self.frames:
-            return dict.fromkeys(("maxF", "meanF", "adpF", "MAE", "Sm", "Em"))
-        fm = self.fmeasure.get_results()
-        curve = fm["f"]["dynamic"]
-        return {
-            "maxF": float(curve.max()),
-            "meanF": float(curve.mean()),
-            "adpF": float(fm["f"]["adaptive"]),
-            "MAE": float(self.mae.get_results()["mae"]),
-            "Sm": float(self.sm.get_results()["sm"]),
-            "Em": float(self.em.get_results()["em"]["curve"].mean()),
-        }
-
-    def curves(self) -> dict[str, list[float]]:
-        """Precision, recall and F per threshold 0, 1/255 … 1 (pysodmetrics stores them from
-        the highest threshold down)."""
-        fm = self.fmeasure.get_results() if self.frames else {}
-        return {
-            name: [float(v) for v in fm[key]["dynamic"][::-1]] if fm else []
-            for name, key in (("precision", "p"), ("recall", "r"), ("F", "f"))
-        }
-
-
 class SaliencyEvaluator:
     """Accumulates maps and masks, frame by frame; :meth:`results` gives every metric.
 
@@ -234,8 +170,10 @@ class SaliencyEvaluator:
     read; None scores the blob's pixel count."""
 
     def __init__(self, size_calibration: SizeCalibration | None = None) -> None:
+        from skydodge.perception.saliency.standard import StandardMetrics
+
         self.size_calibration = size_calibration
-        self._standard = {"all": _Standard()} | {name: _Standard() for name in SIZE_BANDS}
+        self._standard = {name: StandardMetrics() for name in ("all", *SIZE_BANDS)}
         self.scores: list[FrameScore] = []
         self.above_horizon: list[bool | None] = []  # each frame's, None where unknown
 
