@@ -43,8 +43,8 @@ def test_a_replayed_recording_gives_the_evaluation_s_figures_and_other_settings_
     tmp_path, suite
 ):
     recorded, evaluated = tmp_path / "detections.npz", tmp_path / "eval.json"
-    args = ["track", "eval", "--suite", str(suite), "--method", "truth-noise", "--json"]
-    result = runner.invoke(app, [*args, str(evaluated), "--record", str(recorded)])
+    args = ["track", "eval", "--suite", str(suite), "--method", "truth-noise", "--workers", "1"]
+    result = runner.invoke(app, [*args, "--json", str(evaluated), "--record", str(recorded)])
     assert result.exit_code == 0, result.output
     replayed = tmp_path / "replay.json"
     result = runner.invoke(app, ["track", "replay", str(recorded), "--json", str(replayed)])
@@ -68,6 +68,24 @@ def test_a_replayed_recording_gives_the_evaluation_s_figures_and_other_settings_
     assert figures(again)["tracker"] == {"confirm_hits": 8, "confirm_window": 8}
     assert "tracker" not in figures(evaluated)  # the defaults: nothing to say
     assert figures(again)["track_held"] < figures(evaluated)["track_held"]
+
+
+def test_workers_give_the_figures_and_detections_of_one_process(tmp_path, suite):
+    """Two spawned processes render and detect the encounters; this one tracks them, in the
+    suite's order: the same figures and recording as one process, to the bit."""
+    outputs = {}
+    for workers in ("1", "2"):
+        out, recorded = tmp_path / f"{workers}.json", tmp_path / f"{workers}.npz"
+        args = ["track", "eval", "--suite", str(suite), "--method", "truth-noise"]
+        args += ["--workers", workers, "--json", str(out), "--record", str(recorded)]
+        result = runner.invoke(app, args)
+        assert result.exit_code == 0, result.output
+        outputs[workers] = figures(out), Recording.load(recorded)
+    (one, one_recording), (two, two_recording) = outputs["1"], outputs["2"]
+    assert one == two and one["encounters"] == 2
+    assert [e.drop_seed for e in two_recording.encounters] == [0, 1]
+    for a, b in zip(one_recording.encounters, two_recording.encounters, strict=True):
+        assert [found for _, found in a.detections] == [found for _, found in b.detections]
 
 
 def test_a_recording_keeps_every_frame_s_truth_and_candidates(tmp_path):

@@ -112,7 +112,7 @@ def test_track_cli_writes_the_figures_and_a_video(tmp_path):
     save_suite(EncounterSuite(name="short", encounters=[spec]), suite)
     runner, out = CliRunner(), tmp_path / "track.json"
     args = ["track", "eval", "--suite", str(suite), "--method", "truth-noise", "--json", str(out)]
-    result = runner.invoke(app, args)
+    result = runner.invoke(app, [*args, "--workers", "1"])
     assert result.exit_code == 0, result.output
     keys = ("track_held", "pred_rmse_px", "pred_rmse_hold_px", "pred_rmse_drop30_px")
     keys += ("ttc_rel_err_median", "false_tracks_per_min")

@@ -2,12 +2,15 @@
 score a suite's recorded detections again under other tracker settings (``replay``).
 
 ``--method truth-noise`` is the ground truth + noise saliency source of ``track_eval.py`` (a
-benchmark aid, not a detector); every other name is a detector of ``make_method``.
+benchmark aid, not a detector); every other name is a detector of ``make_method``. Encounter
+``I`` of a suite is rendered with ``--seed`` + I by both ``run`` and ``eval``, so that ``run``
+shows the very flight that ``eval`` scored.
 """
 
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
@@ -20,14 +23,13 @@ from skydodge.config import atomic_write_text
 if TYPE_CHECKING:
     from skydodge.perception.tracker import TrackerConfig
 
-TRUTH_NOISE = "truth-noise"
 CANDIDATE, CHOSEN, TRACK = (120, 255, 120), (0, 255, 255), (255, 255, 0)
 
 track_app = typer.Typer(no_args_is_help=True, help="Obstacle tracking: videos and evaluation.")
 console = Console()
 
 MethodOption = Annotated[
-    str, typer.Option(help=f"Detector name, or {TRUTH_NOISE} (ground truth + noise).")
+    str, typer.Option(help="Detector name, or truth-noise (ground truth + noise).")
 ]
 WeightsOption = Annotated[Path | None, typer.Option(help="Weights of a learned detector.")]
 ConfigOption = Annotated[Path | None, typer.Option("--config", help="TOML [EnvConfig].")]
@@ -54,18 +56,6 @@ def provenance(method: str, tracker: TrackerConfig) -> dict:
     return {"method": method} | ({"tracker": changed} if changed else {})
 
 
-def saliency_source(method: str, weights: Path | None, seed: int):
-    """The saliency source called ``method`` (module docstring), and what its blob sizes mean
-    (the detector's size calibration; None for the truth-noise source and uncalibrated ones)."""
-    from skydodge.perception.saliency import make_method
-    from skydodge.perception.track_eval import TruthNoiseSaliency, detector_source
-
-    if method == TRUTH_NOISE:
-        return TruthNoiseSaliency(seed=seed), None
-    detector = make_method(method, weights)
-    return detector_source(detector), detector.size_calibration
-
-
 @track_app.command("run")
 def track_run(
     out: Annotated[Path, typer.Option(help="Video to write (.mp4 or .gif).")],
@@ -73,7 +63,10 @@ def track_run(
     index: Annotated[int, typer.Option(help="Encounter index in the suite.")] = 0,
     method: MethodOption = "cnn",
     weights: WeightsOption = None,
-    seed: Annotated[int, typer.Option(help="Renderer (and truth-noise) seed.")] = 0,
+    seed: Annotated[
+        int,
+        typer.Option(help="Encounter I is rendered (truth noise too) with seed + I, as in eval."),
+    ] = 0,
     config: ConfigOption = None,
     tracker: TrackerOption = None,
 ) -> None:
@@ -81,15 +74,21 @@ def track_run(
     chosen blob, track with its 2-σ ellipse, predicted path and τ."""
     from skydodge.cli import env_config
     from skydodge.eval.video import write_video
-    from skydodge.perception.track_eval import fly_rendered, make_observer
+    from skydodge.perception.track_eval import (
+        EncounterDetector,
+        SourceSpec,
+        fly_rendered,
+        make_observer,
+    )
     from skydodge.sim.encounters import resolve_suite
 
     spec = resolve_suite(suite)[index]
-    settings = env_config(config)
-    source, size_calibration = saliency_source(method, weights, seed)
-    observer = make_observer(settings, tracker_config(tracker), size_calibration)
+    settings, tracking = env_config(config), tracker_config(tracker)
+    detecting = EncounterDetector(SourceSpec(method, weights), settings, tracking, seed)
+    source = detecting.saliency_source(index)
+    observer = make_observer(settings, tracking, detecting.size_calibration)
     frames, path = [], []
-    for frame in fly_rendered(spec, settings, seed):
+    for frame in fly_rendered(spec, settings, seed + index):
         saliency = source(frame.image, frame.truth)
         observer.observe_maps([saliency], [frame.roll], [frame.heading_offset], [frame.pitch])
         path.append(frame.positions)
@@ -113,31 +112,34 @@ def track_eval(
         Path | None,
         typer.Option(help="Also keep every frame's detections here (.npz), for `track replay`."),
     ] = None,
+    workers: Annotated[
+        int | None, typer.Option(min=1, help="Processes that render and detect; default: all.")
+    ] = None,
 ) -> None:
-    """Track every encounter of a suite (flown unequipped) and write the tracking figures."""
+    """Track every encounter of a suite (flown unequipped) and write the tracking figures.
+    They are the same whatever the number of workers."""
     from skydodge.cli import env_config
     from skydodge.perception.recording import Recording
-    from skydodge.perception.track_eval import evaluate_tracking
+    from skydodge.perception.track_eval import SourceSpec, evaluate_tracking
     from skydodge.sim.encounters import resolve_suite
 
     encounters = resolve_suite(suite)
     settings = env_config(config)
-    source, size_calibration = saliency_source(method, weights, seed)
     meta = {"suite": encounters.name, "method": method, "weights": weights and str(weights)}
     meta |= {"seed": seed, "env_config": settings.model_dump(mode="json")}
     recording = Recording(meta) if record else None
     tracking = tracker_config(tracker)
     results = provenance(method, tracking) | evaluate_tracking(
         encounters,
-        source,
+        SourceSpec(method, weights),
         settings,
         tracking,
         count,
         drop_fraction,
         seed,
         progress=True,
-        size_calibration=size_calibration,
         recording=recording,
+        workers=workers or os.cpu_count() or 1,
     )
     atomic_write_text(json_out, json.dumps(results, indent=2))
     print_tracking(results, f"skydodge track eval — {encounters.name}, {method}")

@@ -42,6 +42,12 @@ sees every frame, and one from which ``drop_fraction`` of the frames are taken a
     track is young and its size is counted in a few whole pixels while it sweeps across the
     image fastest; an aircraft is seen from 500 m. The overall figures mix the two.
 
+Rendering and detecting is nearly all of the time, and each encounter's is its own (its frames
+are rendered, and the truth-noise source draws its noise, from the seed plus the encounter's
+index), so :func:`evaluate_tracking` detects encounters in ``workers`` processes and tracks and
+scores them in this one, in the suite's order: the figures are the same for any number of
+workers.
+
 The tracker sees a frame only through its candidate blobs, so every flight's detections can be
 kept (``recording.py``) and tracked again under other settings by :func:`replay_tracking`, which
 gives the same figures for the same settings in a twentieth of the time: what tuning the
@@ -57,8 +63,12 @@ and a clutter spot's centre reach 1, so both pass the extractor's confirmation
 
 from __future__ import annotations
 
+import multiprocessing
+import os
 from collections.abc import Callable, Iterable, Iterator
-from dataclasses import dataclass
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, replace
+from pathlib import Path
 
 import numpy as np
 from pydantic import Field
@@ -68,17 +78,18 @@ from skydodge.config import StrictModel, validate
 from skydodge.envs.avoid import AvoidTask, EnvConfig
 from skydodge.geometry import wrap_angle
 from skydodge.perception.recording import Detection, Encounter, FrameTruth, Recording
-from skydodge.perception.saliency import SaliencyMethod
+from skydodge.perception.saliency import SaliencyMethod, make_method
 from skydodge.perception.saliency.metrics import GROW_PX, SIZE_BANDS, clear_of_margin, size_band
 from skydodge.perception.saliency.size import SizeCalibration
 from skydodge.perception.tracked import FRAME_LOST, TrackedObserver
 from skydodge.perception.tracker import TrackerConfig
-from skydodge.sim.encounters import EncounterSuite
+from skydodge.sim.encounters import EncounterSpec, EncounterSuite
 from skydodge.sim.render import GroundTruth, Renderer
 
 HORIZON_S = 0.5
 MIN_PIXELS = 4
 TTC_MAX_S = 10.0
+TRUTH_NOISE = "truth-noise"  # the name of TruthNoiseSaliency as a source
 
 # A saliency source: the RGB frame and its ground truth in, a saliency map out.
 SaliencySource = Callable[[np.ndarray, GroundTruth], np.ndarray]
@@ -388,30 +399,99 @@ class TrackingEvaluation:
         } | ({"by_kind": by_kind} if by_kind else {})
 
 
+@dataclass(frozen=True)
+class SourceSpec:
+    """A saliency source by name: a detector of :func:`make_method` (``weights``: its file, None
+    for the shipped one) or :data:`TRUTH_NOISE`. A name rather than the detector, so that each
+    worker process makes its own (an ONNX Runtime session does not cross processes);
+    ``threads`` > 0 caps the detector's."""
+
+    method: str
+    weights: Path | None = None
+    threads: int = 0
+
+
+class EncounterDetector:
+    """Flies, renders and detects whole encounters of a suite: the work of one process of
+    :func:`evaluate_tracking`. Encounter ``index`` is rendered with ``seed + index``, and the
+    truth-noise source draws its noise from the same seed."""
+
+    def __init__(
+        self, source: SourceSpec, config: EnvConfig, tracker: TrackerConfig, seed: int
+    ) -> None:
+        self.source, self.config, self.tracker, self.seed = source, config, tracker, seed
+        self.detector = None
+        self.size_calibration = None  # what the detector's blob sizes mean (``saliency/size.py``)
+        if source.method != TRUTH_NOISE:
+            self.detector = make_method(source.method, source.weights, threads=source.threads)
+            self.size_calibration = self.detector.size_calibration
+
+    def saliency_source(self, index: int) -> SaliencySource:
+        """The saliency source of encounter ``index``."""
+        if self.detector is None:
+            return TruthNoiseSaliency(seed=self.seed + index)
+        return detector_source(self.detector)
+
+    def __call__(self, index: int, spec: EncounterSpec) -> list[Detection]:
+        observer = make_observer(self.config, self.tracker, self.size_calibration)
+        frames = fly_rendered(spec, self.config, self.seed + index)
+        return list(detect(frames, self.saliency_source(index), observer))
+
+
+_worker: EncounterDetector | None = None  # a pool process's own (:func:`_start_worker`)
+
+
+def _start_worker(*args) -> None:
+    global _worker
+    _worker = EncounterDetector(*args)
+
+
+def _detect_in_worker(index: int, spec: EncounterSpec) -> list[Detection]:
+    return _worker(index, spec)
+
+
+def detect_suite(
+    specs: list[EncounterSpec], detector: EncounterDetector, workers: int = 1
+) -> Iterator[list[Detection]]:
+    """Each encounter's detections, in the order of ``specs``: by ``detector`` in this process
+    (one worker), or by a pool of fresh ``spawn`` processes that each make their own, as
+    ``eval/runner.py`` flies a suite (each worker's detector gets its share of the cores)."""
+    if workers == 1:
+        yield from (detector(index, spec) for index, spec in enumerate(specs))
+        return
+    source = detector.source
+    if not source.threads:
+        source = replace(source, threads=max(1, (os.cpu_count() or 1) // workers))
+    context = multiprocessing.get_context("spawn")  # no fork: the renderer and ONNX hold threads
+    args = (source, detector.config, detector.tracker, detector.seed)
+    with ProcessPoolExecutor(workers, context, _start_worker, args) as pool:
+        yield from pool.map(_detect_in_worker, range(len(specs)), specs)
+
+
 def evaluate_tracking(
     suite: EncounterSuite,
-    source: SaliencySource,
+    source: SourceSpec,
     config: EnvConfig | None = None,
     tracker: TrackerConfig | None = None,
     count: int | None = None,
     drop_fraction: float = 0.3,
     seed: int = 0,
     progress: bool = False,
-    size_calibration: SizeCalibration | None = None,
     recording: Recording | None = None,
+    workers: int = 1,
 ) -> dict:
     """The tracking figures (module docstring) over the first ``count`` encounters of ``suite``
-    (all by default); ``seed`` seeds the renderer's noise and the frame drops;
-    ``size_calibration`` is the detector's (``saliency/size.py``). Each flight's detections
+    (all by default), detected by ``source`` in ``workers`` processes; ``seed`` seeds the
+    renderer's noise, the truth-noise source and the frame drops. Each flight's detections
     are added to ``recording`` if one is given (``recording.py``)."""
     config, tracker = config or EnvConfig(), tracker or TrackerConfig()
-    evaluation = TrackingEvaluation(config, tracker, drop_fraction, size_calibration)
+    detector = EncounterDetector(source, config, tracker, seed)  # here, a bad name fails at once
+    evaluation = TrackingEvaluation(config, tracker, drop_fraction, detector.size_calibration)
     specs = suite.encounters[:count]
-    for index, spec in track(
-        list(enumerate(specs)), "tracking", disable=not progress, transient=True
+    detected = zip(specs, detect_suite(specs, detector, workers), strict=True)
+    for index, (spec, detections) in track(
+        enumerate(detected), "tracking", total=len(specs), disable=not progress, transient=True
     ):
-        frames = fly_rendered(spec, config, seed + index)
-        detections = list(detect(frames, source, evaluation.observer()))
         kind = spec.intruder.kind.value
         evaluation.add(detections, seed + index, kind)
         if recording is not None:
