@@ -2,8 +2,9 @@
 rendering and detecting again (``skydodge track eval --record``, ``skydodge track replay``).
 
 Rendering a suite and running the detector over it is nearly all of ``track eval``'s time: 28
-minutes for the CNN on the 200 ``tracking`` encounters on the project's 2-core machine (shared
-with another job for part of it), against 90 seconds to replay them. The tracker's input is
+minutes for the CNN on the 200 ``tracking`` encounters in one process on the project's 2-core
+machine (shared with another job for part of it), 17 minutes alone with ``--workers 2``,
+against 90 seconds to replay them. The tracker's input is
 only each frame's candidate blobs (``obstacle.py``) and the ownship's attitude, and its score
 only needs the frame's truth, so a recording holds exactly these: :class:`FrameTruth` and the
 candidates (sizes already through the detector's size calibration), or why the frame's map was

@@ -46,7 +46,9 @@ Rendering and detecting is nearly all of the time, and each encounter's is its o
 are rendered, and the truth-noise source draws its noise, from the seed plus the encounter's
 index), so :func:`evaluate_tracking` detects encounters in ``workers`` processes and tracks and
 scores them in this one, in the suite's order: the figures are the same for any number of
-workers.
+workers (tested with the truth-noise source; with the CNN, the ``tracking`` suite's figures
+from two processes, 17 minutes alone on the project's 2-core machine, were those of one
+process's earlier run, 28 minutes, not alone throughout).
 
 The tracker sees a frame only through its candidate blobs, so every flight's detections can be
 kept (``recording.py``) and tracked again under other settings by :func:`replay_tracking`, which
