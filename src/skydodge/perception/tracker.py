@@ -83,6 +83,20 @@ Track life
     a row, or as soon as it is predicted to have passed the camera's plane (``c ≤ 0``). Only
     confirmed tracks are reported.
 
+    The gate, the re-acquisition radius and the coasting were widened together for the
+    third-stage detector (2026-12-17): ``gate_chi2`` 13.8 → 18.4 (99.9% → 99.99% of a true
+    detection's ``d²``), ``reacquire_sizes`` 3 → 5, ``max_coast`` 10 → 20 frames (2 s). Near
+    the closest approach the prediction lags the target by a good part of its size, and the
+    detector loses an aircraft against the ground for a second or more; a track whose gate
+    rejected the target, or that had coasted its 10 frames, was lost, and the track that
+    followed restarted its size on the first blobs it found. On the stage-3 CNN's detections
+    of the 100 ``validation`` encounters (``track replay``; the ``tracking`` suite chose
+    nothing) track held 87.2% → 89.5%, 0.5-s RMSE 7.23 → 4.94 px, τ's median error 28.1% →
+    27.5% (the first half's unchanged), false tracks 1 → 1, the first two better on both
+    halves of the suite; the lossy observer's RMSE 6.91 → 7.62 px. On the stage-2 CNN's
+    detections: 84.9% → 85.8%, 5.13 → 4.75 px, 31.3% → 29.0%, 3 → 3 false tracks
+    (``docs/results/tracking/NOTES.md`` has the table).
+
 Time to collision
     Range over closing speed, the evaluation's definition: with ``p = (c, a/f, b/f)`` (the
     relative position up to scale), ``τ = −|p|² / (p·ṗ)``, scale-free. ``ρ = p·ṗ/|p|²`` is the
@@ -131,11 +145,11 @@ class TrackerConfig(StrictModel):
     initial_size_rate_s: float = Field(0.5, gt=0, description="σ of d ln O/dt at initiation, 1/s")
     confirm_hits: int = Field(3, ge=1, description="M of M-of-N initiation")
     confirm_window: int = Field(4, ge=1, description="N of M-of-N initiation, frames")
-    max_coast: int = Field(10, ge=0, description="missed frames a confirmed track coasts")
-    gate_chi2: float = Field(13.8, gt=0, description="gate on d² of (u, v); 13.8: 99.9 %, 2 dof")
+    max_coast: int = Field(20, ge=0, description="missed frames a confirmed track coasts")
+    gate_chi2: float = Field(18.4, gt=0, description="gate on d² of (u, v); 18.4: 99.99 %, 2 dof")
     ttc_sigmas: float = Field(2.0, gt=0, description="closing speed / its σ that counts as closing")
     reacquire_sizes: float = Field(
-        3.0, ge=0, description="re-acquisition radius in predicted blob sizes √O; 0: never"
+        5.0, ge=0, description="re-acquisition radius in predicted blob sizes √O; 0: never"
     )
     cut_noise_sizes: float = Field(
         0.5, ge=0, description="k_cut: σ added across the margin to a cut blob's centre, in √O"
