@@ -332,9 +332,8 @@ def markdown_table(results: list[dict]) -> str:
     false alarms on frames without an obstacle."""
     from skydodge.perception.saliency.metrics import SIZE_BANDS
 
-    banded = [(key, band) for key in ("maxF", "Pd") for band in SIZE_BANDS] + [
-        ("FA_per_image", "none")
-    ]
+    banded = [(key, band) for key in ("maxF", "Pd") for band in SIZE_BANDS]
+    banded.append(("FA_per_image", "none"))
     header = ["method", *METRICS, *(f"{key} ({band})" for key, band in banded)]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for result in results:

@@ -5,9 +5,10 @@ per-image stretching here: a detector that is sure of nothing should be scored a
 max-F, mean-F (the maximum and mean over the 256 thresholds of the dataset-averaged F curve)
 and adaptive F (threshold twice the map's mean), all with β² = 0.3; MAE; S-measure; E-measure
 (``Em`` is the mean over thresholds). They need an object, so they are averaged over the
-frames that have one (``standard.py`` computes them, imported only when an evaluator is made:
-pysodmetrics brings scikit-learn, 3 s of imports that the tracker, which needs only this
-module's size bands and blob rules, should not pay).
+frames that have one; an object touching the right or bottom edge gets a finite S-measure.
+``standard.py`` computes them, imported only when an evaluator is made: pysodmetrics brings
+scikit-learn, 3 s of imports that the tracker, which needs only this module's size bands and
+blob rules, should not pay.
 
 Detection metrics judge what the rest of the pipeline will use — one blob, its centroid and its
 pixel count ``O`` — from the map alone:
