@@ -48,7 +48,12 @@ index), so :func:`evaluate_tracking` detects encounters in ``workers`` processes
 scores them in this one, in the suite's order: the figures are the same for any number of
 workers (tested with the truth-noise source; with the CNN, the ``tracking`` suite's figures
 from two processes, 17 minutes alone on the project's 2-core machine, were those of one
-process's earlier run, 28 minutes, not alone throughout).
+process's earlier run, 28 minutes, not alone throughout). On two cores a second process gains
+little, because one process already uses both: a frame takes 6.4 ms to render and 10.9 ms to
+detect on ONNX Runtime's two threads, 6.8 and 18.8 ms with one thread each (two encounters of
+the ``tracking`` suite, timed in one process), so two workers can at best make a frame
+1.35× faster, all of it from the rendering; 6 encounters took 65 s against 80 s (1.22×). The
+processes pay off on a machine with more cores than a detector's session uses.
 
 The tracker sees a frame only through its candidate blobs, so every flight's detections can be
 kept (``recording.py``) and tracked again under other settings by :func:`replay_tracking`, which
