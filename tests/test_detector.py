@@ -17,7 +17,7 @@ from skydodge.perception.saliency.infer import (
     load_weights,
     save_weights,
 )
-from skydodge.perception.saliency.models import LocalContrast, build
+from skydodge.perception.saliency.models import build
 from skydodge.perception.saliency.train import Frames, TrainConfig, saliency_loss, train
 
 
@@ -57,11 +57,11 @@ TINY = TrainConfig(
 )
 
 
-@pytest.mark.parametrize("architecture", ["cnn", "cnn-lcm", "u2netp"])
+@pytest.mark.parametrize("architecture", ["cnn", "u2netp"])
 def test_maps_come_out_at_input_resolution(architecture):
     network = build(architecture).train()
     outputs = network(torch.zeros(2, 3, 64, 96))
-    assert len(outputs) == (7 if architecture == "u2netp" else 4)  # final + deep supervision
+    assert len(outputs) == (4 if architecture == "cnn" else 7)  # final + deep supervision
     assert all(o.shape == (2, 1, 64, 96) for o in outputs)
     assert [o.shape for o in network.eval()(torch.zeros(1, 3, 64, 96))] == [(1, 1, 64, 96)]
 
@@ -83,20 +83,6 @@ def test_the_cnns_context_path_halves_down_to_a_sixteenth_and_sees_past_the_fram
     network(image)[0][0, 0, 256, 256].backward()
     columns = torch.nonzero(image.grad.abs().sum((0, 1, 2)))
     assert columns.max() - columns.min() > 320  # wider than the 320-px camera frame
-
-
-def test_the_local_contrast_cue_is_the_luminance_in_units_of_its_boxs_clutter():
-    rng = np.random.default_rng(0)
-    x = torch.tensor(rng.normal(0.0, 0.5, (1, 3, 40, 50)), dtype=torch.float32)
-    x[:, :, 10:14, 30:34] += 1.0  # a bright target, where the contrast is high
-    cue = LocalContrast()(x)[0, 0].numpy()
-    luminance = (x[0, 0] * 0.299 + x[0, 1] * 0.587 + x[0, 2] * 0.114).double().numpy()
-    r = LocalContrast.size // 2
-    for i, j in [(0, 0), (12, 31), (39, 49), (5, 44), (20, 3)]:  # corners and borders too
-        box = luminance[max(0, i - r) : i + r + 1, max(0, j - r) : j + r + 1]
-        contrast = (luminance[i, j] - box.mean()) / np.sqrt(box.var() + LocalContrast.eps**2)
-        assert cue[i, j] == pytest.approx(np.clip(contrast, -8, 8) / 4, abs=1e-4)
-    assert cue[10:14, 30:34].mean() > 0.5  # two clutter σ and more
 
 
 def test_u2netp_has_the_papers_size():
@@ -212,23 +198,6 @@ def test_fine_tuning_starts_from_its_weights_and_resumes_only_from_them(sky, tmp
     save_weights(u2, "u2netp", build("u2netp"))
     with pytest.raises(PerceptionError, match="u2netp network, not cnn"):
         train(data, tmp_path / "x.pt", still, val, progress=False, init=u2)
-
-
-def test_the_local_contrast_network_grows_from_cnn_weights_and_starts_as_them(sky, tmp_path):
-    data, val = sky
-    still = TINY.model_copy(update={"epochs": 1, "learning_rate": 1e-30, "weight_decay": 0.0})
-    base, grown = tmp_path / "base.pt", tmp_path / "grown.pt"
-    train(data, base, TINY.model_copy(update={"epochs": 1}), val, progress=False)
-    lcm = still.model_copy(update={"architecture": "cnn-lcm"})
-    train(data, grown, lcm, val, progress=False, init=base)
-    a, b = load_weights(base)["state_dict"], load_weights(grown)["state_dict"]
-    first = "full_res.0.0.weight"  # the one convolution that sees the new cue
-    assert b[first].shape[1] == a[first].shape[1] + 1
-    assert torch.allclose(b[first][:, :-1], a[first]) and b[first][:, -1].abs().max() < 1e-12
-    learnt = [name for name, _ in build("cnn").named_parameters() if name != first]
-    assert all(torch.allclose(a[key], b[key]) for key in learnt)
-    with pytest.raises(PerceptionError, match="cnn-lcm network, not cnn"):
-        train(data, tmp_path / "back.pt", still, val, progress=False, init=grown)
 
 
 def test_hard_negatives_are_the_brightest_clutter_not_a_targets_edge():

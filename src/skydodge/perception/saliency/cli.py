@@ -200,7 +200,7 @@ def detector_train(
     val: Annotated[
         Path | None, typer.Option(help="Validation dataset (default: frames held out of --data).")
     ] = None,
-    architecture: Annotated[str, typer.Option(help="cnn, cnn-lcm or u2netp.")] = "cnn",
+    architecture: Annotated[str, typer.Option(help="cnn or u2netp.")] = "cnn",
     epochs: Annotated[int, typer.Option(min=1)] = 10,
     steps_per_epoch: Annotated[int, typer.Option(min=1)] = 100,
     batch_size: Annotated[int, typer.Option(min=1)] = 16,

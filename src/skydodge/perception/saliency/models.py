@@ -47,9 +47,6 @@ the first).
 
 from __future__ import annotations
 
-import functools
-from collections.abc import Callable
-
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
@@ -135,46 +132,16 @@ class TopHats(nn.Module):
         return torch.cat(responses, 1)
 
 
-class LocalContrast(nn.Module):
-    """The luminance in units of its own local clutter: ``(L − μ) / √(σ² + ε²)`` over a
-    ``size``-px box, the classical local-contrast cue of small-target detection.
-
-    Against textured ground a faint aircraft differs from its surroundings by about as much as
-    the texture varies, and against the sky by many times the sensor noise: what separates the
-    two is the *ratio*, which a stack of ReLU convolutions with global BatchNorm can only
-    approximate. Box means via two separable average pools (exact, also at the borders, where
-    only the pixels inside count), so it costs a few operations per pixel.
-    """
-
-    size = 31  # larger than a 10×10-px target, which would otherwise be its own background
-    eps = 0.04  # ~2.5 grey levels in normalised units: sensor noise, not an exact zero
-
-    def forward(self, x: Tensor) -> Tensor:
-        luminance = x[:, 0:1] * 0.299 + x[:, 1:2] * 0.587 + x[:, 2:3] * 0.114
-        mean = self._box(luminance)
-        variance = (self._box(luminance * luminance) - mean * mean).clamp(min=0.0)
-        contrast = (luminance - mean) / torch.sqrt(variance + self.eps**2)
-        return contrast.clamp(-8.0, 8.0) / 4.0
-
-    def _box(self, x: Tensor) -> Tensor:
-        k, r = self.size, self.size // 2
-        x = F.avg_pool2d(x, (1, k), 1, (0, r), count_include_pad=False)
-        return F.avg_pool2d(x, (k, 1), 1, (r, 0), count_include_pad=False)
-
-
 class SmallTargetNet(nn.Module):
-    """skydodge's saliency CNN for tiny flying obstacles (module docstring); with
-    ``local_contrast``, :class:`LocalContrast` joins the top-hats as an input cue."""
+    """skydodge's saliency CNN for tiny flying obstacles (module docstring)."""
 
     widths = (8, 16, 32, 48, 64, 96)  # full res, full res, 1/2, 1/4, 1/8, 1/16
 
-    def __init__(self, local_contrast: bool = False) -> None:
+    def __init__(self) -> None:
         super().__init__()
         w0, w1, w2, w3, w4, w5 = self.widths
         self.top_hats = TopHats()
-        self.local_contrast = LocalContrast() if local_contrast else None
-        cues = TopHats.channels + (1 if local_contrast else 0)
-        self.full_res = nn.Sequential(ConvBNReLU(3 + cues, w0), ConvBNReLU(w0, w1))
+        self.full_res = nn.Sequential(ConvBNReLU(3 + TopHats.channels, w0), ConvBNReLU(w0, w1))
         self.half_res = nn.Sequential(ConvBNReLU(w1, w2, stride=2), SeparableConv(w2, w2))
         self.quarter_res = nn.Sequential(ConvBNReLU(w2, w3, stride=2), SeparableConv(w3, w3))
         self.eighth_res = nn.Sequential(
@@ -195,10 +162,7 @@ class SmallTargetNet(nn.Module):
         self.side_heads = nn.ModuleList(nn.Conv2d(w, 1, 1) for w in (w4, w3, w2))
 
     def forward(self, x: Tensor) -> list[Tensor]:
-        cues = [x, self.top_hats(x)]
-        if self.local_contrast is not None:
-            cues.append(self.local_contrast(x))
-        full = self.full_res(torch.cat(cues, 1))
+        full = self.full_res(torch.cat([x, self.top_hats(x)], 1))
         half = self.half_res(full)
         quarter = self.quarter_res(half)
         eighth = self.eighth_res(quarter)
@@ -318,15 +282,11 @@ def normalise(pixels: Tensor) -> Tensor:
     return (pixels / 255.0 - MEAN) / STD
 
 
-ARCHITECTURES: dict[str, Callable[[], nn.Module]] = {
-    "cnn": SmallTargetNet,
-    "cnn-lcm": functools.partial(SmallTargetNet, local_contrast=True),
-    "u2netp": U2NetP,
-}
+ARCHITECTURES: dict[str, type[nn.Module]] = {"cnn": SmallTargetNet, "u2netp": U2NetP}
 
 
 def build(architecture: str) -> nn.Module:
-    """A freshly initialised network by its architecture name (:data:`ARCHITECTURES`)."""
+    """A freshly initialised network by its method name (``cnn`` or ``u2netp``)."""
     from skydodge.perception import PerceptionError
 
     if architecture not in ARCHITECTURES:

@@ -42,10 +42,7 @@ alarms 0.006 → 0.009 per frame.
 *Fine-tuning.* ``init`` starts the network from another weights file instead of random
 weights (a new schedule, a new optimiser): to adapt the shipped detector to a user's own
 footage, or to give it a second cosine cycle at larger crops. The checkpoint records the
-SHA-256 of that file, so a resume from other initial weights is refused. A ``cnn-lcm``
-network (``cnn`` with the local-contrast cue, ``models.py``) can start from ``cnn`` weights:
-its first convolution's weights on the new cue start at zero, so it starts as that network
-and learns how much to use the cue.
+SHA-256 of that file, so a resume from other initial weights is refused.
 """
 
 from __future__ import annotations
@@ -71,7 +68,7 @@ from skydodge.perception.saliency.data import SaliencyDataset
 class TrainConfig(StrictModel):
     """A training run; validated at the edge and stored in the checkpoint and weights."""
 
-    architecture: Literal["cnn", "cnn-lcm", "u2netp"] = "cnn"
+    architecture: Literal["cnn", "u2netp"] = "cnn"
     epochs: int = Field(10, ge=1)
     steps_per_epoch: int = Field(100, ge=1)
     batch_size: int = Field(16, ge=1)
@@ -395,35 +392,11 @@ def _initialise(network, init: Path, architecture: str) -> None:
     from skydodge.perception.saliency.infer import load_weights
 
     payload = load_weights(init)
-    grows = (payload["architecture"], architecture) in GROWN_FROM
-    if payload["architecture"] != architecture and not grows:
+    if payload["architecture"] != architecture:
         raise PerceptionError(
             f"--init {init} holds a {payload['architecture']} network, not {architecture}"
         )
-    state = payload["state_dict"]
-    if grows:
-        state = _grow_inputs(state, network.state_dict())
-    network.load_state_dict(state)
-
-
-# A network that adds input cues to another can start from it (module docstring).
-GROWN_FROM = {("cnn", "cnn-lcm")}
-
-
-def _grow_inputs(old: dict, new: dict) -> dict:
-    """``old``'s tensors in ``new``'s shapes: where a convolution has more input channels, the
-    new ones get zero weights, so the grown network starts computing exactly what ``old`` did."""
-    grown = {}
-    for key, target in new.items():
-        source = old[key]
-        if source.shape != target.shape:
-            if source.shape[:1] + source.shape[2:] != target.shape[:1] + target.shape[2:]:
-                raise PerceptionError(f"cannot grow {key} from {tuple(source.shape)}")
-            padded = target.new_zeros(target.shape)
-            padded[:, : source.shape[1]] = source
-            source = padded
-        grown[key] = source
-    return grown
+    network.load_state_dict(payload["state_dict"])
 
 
 def _save(out, checkpoint_path, config, frames, start, network, optimiser, history) -> None:
