@@ -106,6 +106,28 @@ def test_a_results_file_of_another_run_is_refused_by_name(suite, reference, tmp_
     assert run_suite(suite, GEOMETRIC, results=path, fresh=True).flown == 12
 
 
+def test_a_vision_run_is_refused_once_its_detector_calibration_or_tracker_changed(
+    suite, tmp_path, monkeypatch
+):
+    from skydodge.perception import tracker
+    from skydodge.perception.saliency import default_weights
+
+    weights = tmp_path / "detector_cnn.onnx"
+    weights.write_bytes(default_weights("cnn").read_bytes())
+    calibration = weights.with_suffix(".size.json")
+    calibration.write_text('{"fitted": 1}')
+    vision = RunConfig(agent=AgentSpec(name="vision", detector=str(weights)), chunk=6)
+    first, geometric = runner.fingerprint(suite, vision), runner.fingerprint(suite, GEOMETRIC)
+    assert runner.fingerprint(suite, vision) == first
+    calibration.write_text('{"fitted": 2}')
+    refitted = runner.fingerprint(suite, vision)
+    assert refitted != first
+    shipped = tracker.TrackerConfig
+    monkeypatch.setattr(tracker, "TrackerConfig", lambda: shipped(max_coast=3))
+    assert runner.fingerprint(suite, vision) not in (first, refitted)
+    assert runner.fingerprint(suite, GEOMETRIC) == geometric  # a state agent has no tracker
+
+
 def test_ray_and_a_process_pool_give_byte_identical_records(tmp_path):
     suite = resolve_eval_suite("mc:50:11")
     run = RunConfig(agent=AgentSpec(name="oracle"), chunk=25)

@@ -26,7 +26,9 @@ Vision agents
 
 Results file (JSON lines)
     A header line (suite, agent and a fingerprint of everything that decides the results: the
-    suite's content, the agent and its policy file's bytes, the env config, the chunk size),
+    suite's content, the agent and its policy file's bytes, the env config, the chunk size;
+    for the vision agent also its detector's weights and their size calibration, by content,
+    and the tracker's settings),
     then one line per encounter as its chunk finishes: ``{"result": {...}, "timing_ms": {...}}``
     (written, flushed and fsynced per chunk; ``timing_ms`` is the chunk's time per
     encounter-frame in each stage and is the one part that is not reproducible). A later run
@@ -316,19 +318,30 @@ def fingerprint(suite: EncounterSuite, run: RunConfig) -> str:
         "suite": suite.model_dump(mode="json"),
         "run": run.model_dump(mode="json"),
         "policy_sha256": hashlib.sha256(policy.read_bytes()).hexdigest() if policy else None,
-        "detector_sha256": _detector_sha256(run.agent),
+        "sensing": _sensing(run.agent),
     }
     return hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()
 
 
-def _detector_sha256(agent: AgentSpec) -> str | None:
-    """The vision agent's detector weights, by content (the shipped ones when none is named)."""
+def _sensing(agent: AgentSpec) -> dict | None:
+    """What decides the vision agent's sensing besides the env config: its detector's weights
+    and their size calibration, by content (the shipped ones when none is named), and the
+    tracker's settings, so that a run resumed after any of them changed is refused."""
     if agent.name != "vision":
         return None
     from skydodge.perception.saliency import default_weights
+    from skydodge.perception.saliency.size import calibration_path
+    from skydodge.perception.tracker import TrackerConfig
 
     weights = Path(agent.detector) if agent.detector else default_weights("cnn")
-    return hashlib.sha256(weights.read_bytes()).hexdigest()
+    calibration = calibration_path(weights)
+    return {
+        "detector_sha256": hashlib.sha256(weights.read_bytes()).hexdigest(),
+        "size_calibration_sha256": (
+            hashlib.sha256(calibration.read_bytes()).hexdigest() if calibration.exists() else None
+        ),
+        "tracker": TrackerConfig().model_dump(mode="json"),
+    }
 
 
 def read_results(path: Path, header: dict, count: int) -> tuple[dict[int, dict], list[str]]:
