@@ -317,18 +317,18 @@ def fingerprint(suite: EncounterSuite, run: RunConfig) -> str:
         "format": FORMAT,
         "suite": suite.model_dump(mode="json"),
         "run": run.model_dump(mode="json"),
-        "policy_sha256": hashlib.sha256(policy.read_bytes()).hexdigest() if policy else None,
-        "sensing": _sensing(run.agent),
+        "policy_sha256": _sha256(policy) if policy else None,
+        "detector_sha256": None,
     }
+    if run.agent.name == "vision":
+        content |= _sensing(run.agent)
     return hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()
 
 
-def _sensing(agent: AgentSpec) -> dict | None:
+def _sensing(agent: AgentSpec) -> dict:
     """What decides the vision agent's sensing besides the env config: its detector's weights
     and their size calibration, by content (the shipped ones when none is named), and the
     tracker's settings, so that a run resumed after any of them changed is refused."""
-    if agent.name != "vision":
-        return None
     from skydodge.perception.saliency import default_weights
     from skydodge.perception.saliency.size import calibration_path
     from skydodge.perception.tracker import TrackerConfig
@@ -336,12 +336,14 @@ def _sensing(agent: AgentSpec) -> dict | None:
     weights = Path(agent.detector) if agent.detector else default_weights("cnn")
     calibration = calibration_path(weights)
     return {
-        "detector_sha256": hashlib.sha256(weights.read_bytes()).hexdigest(),
-        "size_calibration_sha256": (
-            hashlib.sha256(calibration.read_bytes()).hexdigest() if calibration.exists() else None
-        ),
+        "detector_sha256": _sha256(weights),
+        "size_calibration_sha256": _sha256(calibration) if calibration.exists() else None,
         "tracker": TrackerConfig().model_dump(mode="json"),
     }
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def read_results(path: Path, header: dict, count: int) -> tuple[dict[int, dict], list[str]]:
