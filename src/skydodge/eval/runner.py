@@ -318,9 +318,9 @@ def fingerprint(suite: EncounterSuite, run: RunConfig) -> str:
         "suite": suite.model_dump(mode="json"),
         "run": run.model_dump(mode="json"),
         "policy_sha256": _sha256(policy) if policy else None,
-        "detector_sha256": None,
+        "detector_sha256": None,  # kept for the state agents, whose fingerprints stay as they were
     }
-    if run.agent.name == "vision":
+    if run.agent.name == "vision":  # its detector, their size calibration, its tracker
         content |= _sensing(run.agent)
     return hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()
 
