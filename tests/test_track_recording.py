@@ -114,6 +114,13 @@ def test_a_file_that_is_not_a_recording_is_refused_by_name(tmp_path):
     garbage.write_bytes(b"not a zip")
     with pytest.raises(PerceptionError, match=r"garbage\.npz is not a detections recording"):
         Recording.load(garbage)
+    text = tmp_path / "notes.md"
+    text.write_text("# not a recording\n")
+    with pytest.raises(PerceptionError, match=r"notes\.md is not a .*: not a NumPy") as error:
+        Recording.load(text)
+    assert "pickle" not in str(error.value)  # NumPy's advice to unpickle is not for a user
+    with pytest.raises(PerceptionError, match="No such file"):
+        Recording.load(tmp_path / "missing.npz")
     other = tmp_path / "other.npz"
     np.savez(other, meta=np.array(json.dumps({"format": "something-else"})))
     with pytest.raises(PerceptionError, match=r"other\.npz.*format 'something-else'"):

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import io
 import json
+import zipfile
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -122,6 +123,8 @@ class Recording:
     def load(cls, path: Path) -> Recording:
         """The recording at ``path``; a file that is not one is refused, naming it."""
         try:
+            if Path(path).is_file() and not zipfile.is_zipfile(path):  # NumPy: "a pickle"
+                raise ValueError("not a NumPy .npz archive")
             with np.load(path, allow_pickle=False) as file:
                 arrays = {name: file[name] for name in file.files}
             meta = json.loads(str(arrays["meta"]))
