@@ -81,8 +81,9 @@ def test_a_file_that_is_not_a_policy_is_rejected_by_name(tmp_path):
     with pytest.raises(ControlError, match=r"weights\.npz"):
         RBFActorCritic.load(path)
     (tmp_path / "text.npz").write_text("not a zip")
-    with pytest.raises(ControlError, match=r"text\.npz"):
+    with pytest.raises(ControlError, match=r"text\.npz as \.npz: not a NumPy") as error:
         RBFActorCritic.load(tmp_path / "text.npz")
+    assert "pickle" not in str(error.value)  # NumPy's advice to unpickle is not for a user
 
 
 def tiny_run(steps, **extra):

@@ -14,6 +14,7 @@ What they share is here: the package's error type and the ``.npz`` files its art
 import os
 import zipfile
 from io import BytesIO
+from pathlib import Path
 
 import numpy as np
 
@@ -34,6 +35,8 @@ def npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
 def read_npz(path: str | os.PathLike) -> dict[str, np.ndarray]:
     """All arrays of an ``.npz`` (no pickles); unreadable files raise ControlError naming them."""
     try:
+        if Path(path).is_file() and not zipfile.is_zipfile(path):  # NumPy: "a pickle"
+            raise ValueError("not a NumPy .npz archive")
         with np.load(path, allow_pickle=False) as data:
             return {name: data[name] for name in data.files}
     except FileNotFoundError:
