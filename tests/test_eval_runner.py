@@ -106,7 +106,7 @@ def test_a_results_file_of_another_run_is_refused_by_name(suite, reference, tmp_
     assert run_suite(suite, GEOMETRIC, results=path, fresh=True).flown == 12
 
 
-def test_a_vision_run_is_refused_once_its_detector_calibration_or_tracker_changed(
+def test_a_vision_runs_fingerprint_changes_with_its_size_calibration_and_tracker(
     suite, tmp_path, monkeypatch
 ):
     from skydodge.perception import tracker

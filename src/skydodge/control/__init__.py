@@ -35,7 +35,8 @@ def npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
 def read_npz(path: str | os.PathLike) -> dict[str, np.ndarray]:
     """All arrays of an ``.npz`` (no pickles); unreadable files raise ControlError naming them."""
     try:
-        if Path(path).is_file() and not zipfile.is_zipfile(path):  # NumPy: "a pickle"
+        # Checked first: NumPy takes any other file for a pickle, and says so.
+        if Path(path).is_file() and not zipfile.is_zipfile(path):
             raise ValueError("not a NumPy .npz archive")
         with np.load(path, allow_pickle=False) as data:
             return {name: data[name] for name in data.files}

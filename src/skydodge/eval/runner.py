@@ -320,7 +320,7 @@ def fingerprint(suite: EncounterSuite, run: RunConfig) -> str:
         "policy_sha256": _sha256(policy) if policy else None,
         "detector_sha256": None,  # kept for the state agents, whose fingerprints stay as they were
     }
-    if run.agent.name == "vision":  # its detector, their size calibration, its tracker
+    if run.agent.name == "vision":  # its detector's weights and size calibration, its tracker
         content |= _sensing(run.agent)
     return hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()
 

@@ -123,7 +123,8 @@ class Recording:
     def load(cls, path: Path) -> Recording:
         """The recording at ``path``; a file that is not one is refused, naming it."""
         try:
-            if Path(path).is_file() and not zipfile.is_zipfile(path):  # NumPy: "a pickle"
+            # Checked first: NumPy takes any other file for a pickle, and says so.
+            if Path(path).is_file() and not zipfile.is_zipfile(path):
                 raise ValueError("not a NumPy .npz archive")
             with np.load(path, allow_pickle=False) as file:
                 arrays = {name: file[name] for name in file.files}
