@@ -11,10 +11,12 @@ from __future__ import annotations
 import os
 import tempfile
 import tomllib
+import zipfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import TypeVar
 
+import numpy as np
 import tomli_w
 from pydantic import BaseModel, ConfigDict, ValidationError
 
@@ -74,6 +76,19 @@ def load_validated(
 def load_toml(model: type[Model], path: str | os.PathLike) -> Model:
     """Read and validate a TOML config file."""
     return load_validated(model, path, tomllib.loads)
+
+
+def read_npz_arrays(path: str | os.PathLike) -> dict[str, np.ndarray]:
+    """All arrays of an ``.npz`` archive, read without pickles. A missing file raises
+    FileNotFoundError; one that is not an intact archive, ValueError saying so (checked before
+    NumPy reads it, because NumPy takes any other file for a pickle, and says so)."""
+    if Path(path).is_file() and not zipfile.is_zipfile(path):
+        raise ValueError("not a NumPy .npz archive")
+    try:
+        with np.load(path, allow_pickle=False) as archive:
+            return {name: archive[name] for name in archive.files}
+    except (zipfile.BadZipFile, EOFError) as error:
+        raise ValueError(f"a damaged .npz archive ({error})") from None
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:

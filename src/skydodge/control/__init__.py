@@ -12,12 +12,11 @@ What they share is here: the package's error type and the ``.npz`` files its art
 """
 
 import os
-import zipfile
 from io import BytesIO
-from pathlib import Path
 
 import numpy as np
 
+from skydodge.config import read_npz_arrays
 from skydodge.errors import SkydodgeError
 
 
@@ -35,12 +34,8 @@ def npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
 def read_npz(path: str | os.PathLike) -> dict[str, np.ndarray]:
     """All arrays of an ``.npz`` (no pickles); unreadable files raise ControlError naming them."""
     try:
-        # Checked first: NumPy takes any other file for a pickle, and says so.
-        if Path(path).is_file() and not zipfile.is_zipfile(path):
-            raise ValueError("not a NumPy .npz archive")
-        with np.load(path, allow_pickle=False) as data:
-            return {name: data[name] for name in data.files}
+        return read_npz_arrays(path)
     except FileNotFoundError:
         raise ControlError(f"file not found: {path}") from None
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as reason:
+    except (OSError, ValueError) as reason:
         raise ControlError(f"cannot read {path} as .npz: {reason}") from None

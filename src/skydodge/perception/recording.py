@@ -23,14 +23,13 @@ from __future__ import annotations
 
 import io
 import json
-import zipfile
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from skydodge.config import atomic_write_bytes
+from skydodge.config import atomic_write_bytes, read_npz_arrays
 from skydodge.perception import PerceptionError
 from skydodge.perception.obstacle import Candidate
 
@@ -123,11 +122,7 @@ class Recording:
     def load(cls, path: Path) -> Recording:
         """The recording at ``path``; a file that is not one is refused, naming it."""
         try:
-            # Checked first: NumPy takes any other file for a pickle, and says so.
-            if Path(path).is_file() and not zipfile.is_zipfile(path):
-                raise ValueError("not a NumPy .npz archive")
-            with np.load(path, allow_pickle=False) as file:
-                arrays = {name: file[name] for name in file.files}
+            arrays = read_npz_arrays(path)
             meta = json.loads(str(arrays["meta"]))
             if meta.get("format") != FORMAT:
                 raise ValueError(f"format {meta.get('format')!r}, expected {FORMAT!r}")
