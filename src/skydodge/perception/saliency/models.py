@@ -179,44 +179,6 @@ class SmallTargetNet(nn.Module):
         return [final, *(upsample_to(side, x) for side in sides)]
 
 
-class InvertedResidual(nn.Module):
-    """MobileNetV2's block (Sandler et al. 2018): expand 1×1, depthwise 3×3 (dilated), project
-    1×1, added to its input. The projection's BatchNorm starts at γ = 0 (Goyal et al. 2017), so
-    a new block starts as the identity and a network grown with it computes what it did before.
-    """
-
-    def __init__(self, channels: int, dilation: int = 1, expand: int = 4) -> None:
-        super().__init__()
-        hidden = expand * channels
-        self.body = nn.Sequential(
-            ConvBNReLU(channels, hidden, k=1),
-            nn.Conv2d(hidden, hidden, 3, 1, dilation, dilation, groups=hidden, bias=False),
-            nn.BatchNorm2d(hidden),
-            nn.ReLU(inplace=True),
-            nn.Conv2d(hidden, channels, 1, bias=False),
-            nn.BatchNorm2d(channels),
-        )
-        nn.init.zeros_(self.body[-1].weight)
-
-    def forward(self, x: Tensor) -> Tensor:
-        return x + self.body(x)
-
-
-class DeepContextNet(SmallTargetNet):
-    """``SmallTargetNet`` with three wide residual blocks more where the ground is read: one at
-    1/8, two at 1/16 (4× expansion, dilations 2, 2 and 4). The network under-fits targets
-    against the ground even on its training frames, so it is given capacity where their
-    context is judged, where it is cheap (1/8 and 1/16 of the pixels). Its state holds
-    ``SmallTargetNet``'s under the same names, so it can start from those weights."""
-
-    def __init__(self) -> None:
-        super().__init__()
-        w4, w5 = self.widths[4:]
-        self.eighth_res.append(InvertedResidual(w4, dilation=2))
-        self.sixteenth_res.append(InvertedResidual(w5, dilation=2))
-        self.sixteenth_res.append(InvertedResidual(w5, dilation=4))
-
-
 # ------------------------------------------------------------------------------- U²-NetP
 
 
@@ -320,11 +282,7 @@ def normalise(pixels: Tensor) -> Tensor:
     return (pixels / 255.0 - MEAN) / STD
 
 
-ARCHITECTURES: dict[str, type[nn.Module]] = {
-    "cnn": SmallTargetNet,
-    "cnn-deep": DeepContextNet,
-    "u2netp": U2NetP,
-}
+ARCHITECTURES: dict[str, type[nn.Module]] = {"cnn": SmallTargetNet, "u2netp": U2NetP}
 
 
 def build(architecture: str) -> nn.Module:
