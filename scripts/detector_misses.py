@@ -20,6 +20,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from gallery import draw_caption  # scripts/, on the path when run as a script
 
 from skydodge.perception.saliency import make_method
 from skydodge.perception.saliency.data import SaliencyDataset
@@ -51,17 +52,7 @@ def tile(image: np.ndarray, mask: np.ndarray, truth: Truth, caption: str) -> np.
     contours, _ = cv2.findContours(zoom(crop_mask), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     cv2.drawContours(outlined, contours, -1, (0, 0, 255), 1)
     pair = np.hstack([plain, outlined])
-    cv2.rectangle(pair, (0, pair.shape[0] - 16), (pair.shape[1], pair.shape[0]), (0, 0, 0), -1)
-    cv2.putText(
-        pair,
-        caption,
-        (4, pair.shape[0] - 4),
-        cv2.FONT_HERSHEY_SIMPLEX,
-        0.38,
-        (255, 255, 255),
-        1,
-        cv2.LINE_AA,
-    )
+    draw_caption(pair, caption)
     return pair
 
 

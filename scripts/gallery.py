@@ -69,10 +69,16 @@ def render_tile(camera: PinholeCamera, caption, preset, attitude, target, seed) 
         tile[4 : 4 + h, -4 - w : -4] = inset
         cv2.rectangle(tile, (tile.shape[1] - 5 - w, 3), (tile.shape[1] - 4, 4 + h), (255, 255, 255))
     label = f"{caption}  [{preset}]" + (f"  O={truth.pixels}" if target else "")
+    draw_caption(tile, label)
+    return tile
+
+
+def draw_caption(tile: np.ndarray, text: str) -> None:
+    """White text on a black bar along the tile's bottom edge, in place."""
     cv2.rectangle(tile, (0, tile.shape[0] - 18), (tile.shape[1], tile.shape[0]), (0, 0, 0), -1)
     cv2.putText(
         tile,
-        label,
+        text,
         (4, tile.shape[0] - 5),
         cv2.FONT_HERSHEY_SIMPLEX,
         0.38,
@@ -80,7 +86,6 @@ def render_tile(camera: PinholeCamera, caption, preset, attitude, target, seed) 
         1,
         cv2.LINE_AA,
     )
-    return tile
 
 
 def main() -> None:
