@@ -20,7 +20,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from gallery import draw_caption  # scripts/, on the path when run as a script
+from gallery import draw_caption, write_grid  # scripts/, on the path when run as a script
 
 from skydodge.perception.saliency import make_method
 from skydodge.perception.saliency.data import SaliencyDataset
@@ -97,12 +97,8 @@ def main() -> None:
             break
     if not tiles:
         raise SystemExit(f"no missed {args.band} px target in the {looked} looked at")
-    misses = len(tiles)
-    tiles += [np.zeros_like(tiles[0])] * (-misses % args.columns)
-    rows = [np.hstack(tiles[i : i + args.columns]) for i in range(0, len(tiles), args.columns)]
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    cv2.imwrite(str(args.out), np.vstack(rows))
-    print(f"wrote {args.out}: the first {misses} misses, among {looked} targets")
+    write_grid(tiles, args.columns, args.out)
+    print(f"wrote {args.out}: the first {len(tiles)} misses, among {looked} targets")
 
 
 if __name__ == "__main__":

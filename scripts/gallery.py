@@ -88,6 +88,14 @@ def draw_caption(tile: np.ndarray, text: str) -> None:
     )
 
 
+def write_grid(tiles: list[np.ndarray], columns: int, out: Path) -> None:
+    """The tiles (of one size) row by row into a PNG, the last row filled out with black."""
+    tiles = tiles + [np.zeros_like(tiles[0])] * (-len(tiles) % columns)
+    rows = [np.hstack(tiles[i : i + columns]) for i in range(0, len(tiles), columns)]
+    out.parent.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(out), np.vstack(rows))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("docs/gallery.png"))
@@ -95,9 +103,7 @@ def main() -> None:
     args = parser.parse_args()
     camera = PinholeCamera(CameraConfig())
     tiles = [render_tile(camera, *spec, seed=i + 1) for i, spec in enumerate(TILES)]
-    rows = [np.hstack(tiles[i : i + args.columns]) for i in range(0, len(tiles), args.columns)]
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    cv2.imwrite(str(args.out), np.vstack(rows))
+    write_grid(tiles, args.columns, args.out)
     print(f"wrote {args.out}")
 
 
