@@ -54,10 +54,10 @@ def test_too_few_pairs_are_refused():
 def test_saved_beside_its_weights_it_is_found_and_refused_beside_others(tmp_path):
     weights = tmp_path / "detector_cnn.pt"
     weights.write_bytes(b"version 1")
-    from skydodge.perception.saliency.infer import sha256
+    from skydodge.config import file_sha256
 
     blob, area = compressed_pairs(np.random.default_rng(1), 300)
-    fitted = fit_size_calibration(blob, area, sha256(weights))
+    fitted = fit_size_calibration(blob, area, file_sha256(weights))
     fitted.save(calibration_path(weights))
     found = calibration_for(tmp_path / "detector_cnn.onnx")  # the export finds it too
     np.testing.assert_allclose(found.target_pixels([3, 30]), fitted.target_pixels([3, 30]), 1e-5)

@@ -8,6 +8,7 @@ that turns a bad file into a :class:`~skydodge.errors.ConfigError` naming the fi
 
 from __future__ import annotations
 
+import hashlib
 import os
 import tempfile
 import tomllib
@@ -76,6 +77,12 @@ def load_validated(
 def load_toml(model: type[Model], path: str | os.PathLike) -> Model:
     """Read and validate a TOML config file."""
     return load_validated(model, path, tomllib.loads)
+
+
+def file_sha256(path: str | os.PathLike) -> str:
+    """The SHA-256 of a file's bytes, hex: how weights, calibrations and policies are named by
+    content in the files that depend on them."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def read_npz_arrays(path: str | os.PathLike) -> dict[str, np.ndarray]:

@@ -53,7 +53,7 @@ import numpy as np
 from pydantic import Field, model_validator
 from rich.progress import Progress
 
-from skydodge.config import StrictModel, atomic_write_text
+from skydodge.config import StrictModel, atomic_write_text, file_sha256
 from skydodge.envs.avoid import AvoidTask, EnvConfig
 from skydodge.eval import EvalError
 from skydodge.eval.metrics import EncounterResult
@@ -317,7 +317,7 @@ def fingerprint(suite: EncounterSuite, run: RunConfig) -> str:
         "format": FORMAT,
         "suite": suite.model_dump(mode="json"),
         "run": run.model_dump(mode="json"),
-        "policy_sha256": _sha256(policy) if policy else None,
+        "policy_sha256": file_sha256(policy) if policy else None,
         "detector_sha256": None,  # kept for the state agents, whose fingerprints stay as they were
     }
     if run.agent.name == "vision":  # its detector's weights and size calibration, its tracker
@@ -336,14 +336,10 @@ def _sensing(agent: AgentSpec) -> dict:
     weights = Path(agent.detector) if agent.detector else default_weights("cnn")
     calibration = calibration_path(weights)
     return {
-        "detector_sha256": _sha256(weights),
-        "size_calibration_sha256": _sha256(calibration) if calibration.exists() else None,
+        "detector_sha256": file_sha256(weights),
+        "size_calibration_sha256": file_sha256(calibration) if calibration.exists() else None,
         "tracker": TrackerConfig().model_dump(mode="json"),
     }
-
-
-def _sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def read_results(path: Path, header: dict, count: int) -> tuple[dict[int, dict], list[str]]:

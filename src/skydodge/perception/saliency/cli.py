@@ -279,9 +279,10 @@ def detector_calibrate(
     beside its weights (NAME.size.json), where every use of the detector finds it."""
     import numpy as np
 
+    from skydodge.config import file_sha256
     from skydodge.perception.saliency import LEARNED
     from skydodge.perception.saliency.data import SaliencyDataset
-    from skydodge.perception.saliency.infer import LearnedSaliency, sha256
+    from skydodge.perception.saliency.infer import LearnedSaliency
     from skydodge.perception.saliency.size import (
         calibration_path,
         fit_size_calibration,
@@ -299,7 +300,7 @@ def detector_calibrate(
     detector = LearnedSaliency(method, weights, calibrated=False)
     samples = (dataset[i] for i in track(frames, description="measuring sizes", transient=True))
     blobs, targets = size_pairs(detector, samples)
-    calibration = fit_size_calibration(blobs, targets, sha256(weights))
+    calibration = fit_size_calibration(blobs, targets, file_sha256(weights))
     out = calibration_path(weights)
     calibration.save(out)
     table = Table("blob pixels", "target pixels", title=f"{method}: size calibration")

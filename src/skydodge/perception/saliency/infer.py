@@ -15,7 +15,6 @@ An exported ``.onnx`` records the SHA-256 of the ``.pt`` it came from; loading i
 
 from __future__ import annotations
 
-import hashlib
 import io
 from collections.abc import Sequence
 from pathlib import Path
@@ -23,7 +22,7 @@ from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
-from skydodge.config import atomic_write_bytes
+from skydodge.config import atomic_write_bytes, file_sha256
 from skydodge.perception import PerceptionError
 from skydodge.perception.saliency import SaliencyMethod
 from skydodge.perception.saliency.data import as_rgb
@@ -34,10 +33,6 @@ if TYPE_CHECKING:
 FORMAT = "skydodge-saliency/1"
 STRIDE = 16  # = models.STRIDE (kept here so that the ONNX path never imports torch)
 Backend = Literal["auto", "onnx", "torch"]
-
-
-def sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 # ------------------------------------------------------------------------------ weights
@@ -96,7 +91,7 @@ def export_onnx(weights: Path, out: Path) -> Path:
 
     model = onnx.load_from_string(_onnx_bytes(weights))
     entry = model.metadata_props.add()
-    entry.key, entry.value = "source_sha256", sha256(weights)
+    entry.key, entry.value = "source_sha256", file_sha256(weights)
     atomic_write_bytes(out, model.SerializeToString())
     return out
 
@@ -225,7 +220,7 @@ def _read_onnx(path: Path) -> bytes:
     data = path.read_bytes()
     source = path.with_suffix(".pt")
     recorded = _recorded_source(data, path)
-    if source.is_file() and recorded is not None and recorded != sha256(source):
+    if source.is_file() and recorded is not None and recorded != file_sha256(source):
         raise PerceptionError(
             f"{path} was exported from another version of {source}; re-export it with "
             f"`skydodge detector export --weights {source}`"
@@ -239,7 +234,7 @@ def _current_export(path: Path, source: Path) -> bytes | None:
         return None
     data = path.read_bytes()
     try:
-        return data if _recorded_source(data, path) == sha256(source) else None
+        return data if _recorded_source(data, path) == file_sha256(source) else None
     except PerceptionError:
         return None
 

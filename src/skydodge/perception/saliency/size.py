@@ -35,9 +35,8 @@ from pathlib import Path
 
 import numpy as np
 
-from skydodge.config import atomic_write_text
+from skydodge.config import atomic_write_text, file_sha256
 from skydodge.perception import PerceptionError
-from skydodge.perception.saliency.infer import sha256
 from skydodge.perception.saliency.metrics import (
     Truth,
     clear_of_margin,
@@ -155,7 +154,7 @@ def calibration_for(weights: Path) -> SizeCalibration | None:
         return None
     calibration = SizeCalibration.load(path)
     source = Path(weights).with_suffix(".pt")
-    if source.is_file() and calibration.weights_sha256 != sha256(source):
+    if source.is_file() and calibration.weights_sha256 != file_sha256(source):
         raise PerceptionError(
             f"{path} was fitted for another version of {source}; refit it with "
             f"`skydodge detector calibrate --data TRAINING_DATA --weights {source}`"

@@ -259,7 +259,8 @@ def train(
     if threads:
         torch.set_num_threads(threads)
 
-    from skydodge.perception.saliency.infer import save_weights, sha256
+    from skydodge.config import file_sha256
+    from skydodge.perception.saliency.infer import save_weights
     from skydodge.perception.saliency.models import build, normalise
 
     out, init = Path(out), None if init is None else Path(init)
@@ -280,7 +281,7 @@ def train(
     start = None
     if init is not None:
         _initialise(network, init, config.architecture)
-        start = sha256(init)
+        start = file_sha256(init)
     network = network.to(device)
     optimiser = torch.optim.AdamW(
         network.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay
