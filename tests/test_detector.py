@@ -19,7 +19,6 @@ from skydodge.perception.saliency.infer import (
 )
 from skydodge.perception.saliency.models import build
 from skydodge.perception.saliency.train import Frames, TrainConfig, saliency_loss, train
-from skydodge.shipped import shipped
 
 
 def sky_dataset(root: Path, count: int, seed: int) -> Path:
@@ -58,11 +57,11 @@ TINY = TrainConfig(
 )
 
 
-@pytest.mark.parametrize("architecture", ["cnn", "cnn-fine", "u2netp"])
+@pytest.mark.parametrize("architecture", ["cnn", "u2netp"])
 def test_maps_come_out_at_input_resolution(architecture):
     network = build(architecture).train()
     outputs = network(torch.zeros(2, 3, 64, 96))
-    assert len(outputs) == (7 if architecture == "u2netp" else 4)  # final + deep supervision
+    assert len(outputs) == (4 if architecture == "cnn" else 7)  # final + deep supervision
     assert all(o.shape == (2, 1, 64, 96) for o in outputs)
     assert [o.shape for o in network.eval()(torch.zeros(1, 3, 64, 96))] == [(1, 1, 64, 96)]
 
@@ -199,36 +198,6 @@ def test_fine_tuning_starts_from_its_weights_and_resumes_only_from_them(sky, tmp
     save_weights(u2, "u2netp", build("u2netp"))
     with pytest.raises(PerceptionError, match="u2netp network, not cnn"):
         train(data, tmp_path / "x.pt", still, val, progress=False, init=u2)
-
-
-def test_the_finer_network_starts_as_the_cnn_it_grows_from():
-    # Its new blocks start as the identity: with the cnn's weights it computes the cnn's map.
-    # The shipped weights, because an untrained network's coarse features are near zero.
-    state = load_weights(shipped("detector_cnn.pt"))["state_dict"]
-    cnn, deep = build("cnn").eval(), build("cnn-fine").eval()
-    cnn.load_state_dict(state)
-    missing, unexpected = deep.load_state_dict(state, strict=False)
-    assert missing and all(".body." in key for key in missing) and not unexpected
-    x = torch.randn(1, 3, 64, 96)
-    with torch.no_grad():
-        torch.testing.assert_close(deep(x)[0], cnn(x)[0], rtol=0, atol=1e-5)
-        deep.quarter_res[-1].body[-1].weight.fill_(1.0)  # a block that learnt something
-        assert not torch.allclose(deep(x)[0], cnn(x)[0])
-
-
-def test_fine_tuning_grows_cnn_weights_into_the_finer_network_and_not_back(sky, tmp_path):
-    data, val = sky
-    base, grown = tmp_path / "base.pt", tmp_path / "grown.pt"
-    train(data, base, TINY.model_copy(update={"epochs": 1}), val, progress=False)
-    still = TINY.model_copy(update={"epochs": 1, "learning_rate": 1e-30, "weight_decay": 0.0})
-    deep = still.model_copy(update={"architecture": "cnn-fine"})
-    train(data, grown, deep, val, progress=False, init=base)
-    a, b = load_weights(base)["state_dict"], load_weights(grown)["state_dict"]
-    learnt = [name for name, _ in build("cnn").named_parameters()]
-    assert all(torch.allclose(a[key], b[key]) for key in learnt)
-    assert len(b) > len(a)  # and the new blocks
-    with pytest.raises(PerceptionError, match="cnn-fine network, not cnn"):
-        train(data, tmp_path / "back.pt", still, val, progress=False, init=grown)
 
 
 def test_hard_negatives_are_the_brightest_clutter_not_a_targets_edge():

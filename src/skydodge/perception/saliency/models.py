@@ -179,44 +179,6 @@ class SmallTargetNet(nn.Module):
         return [final, *(upsample_to(side, x) for side in sides)]
 
 
-class InvertedResidual(nn.Module):
-    """MobileNetV2's block (Sandler et al. 2018): expand 1×1, depthwise 3×3 (dilated), project
-    1×1, added to its input. The projection's BatchNorm starts at γ = 0 (Goyal et al. 2017), so
-    a new block starts as the identity and a network grown with it computes what it did before.
-    """
-
-    def __init__(self, channels: int, dilation: int = 1, expand: int = 4) -> None:
-        super().__init__()
-        hidden = expand * channels
-        self.body = nn.Sequential(
-            ConvBNReLU(channels, hidden, k=1),
-            nn.Conv2d(hidden, hidden, 3, 1, dilation, dilation, groups=hidden, bias=False),
-            nn.BatchNorm2d(hidden),
-            nn.ReLU(inplace=True),
-            nn.Conv2d(hidden, channels, 1, bias=False),
-            nn.BatchNorm2d(channels),
-        )
-        nn.init.zeros_(self.body[-1].weight)
-
-    def forward(self, x: Tensor) -> Tensor:
-        return x + self.body(x)
-
-
-class FineDetailNet(SmallTargetNet):
-    """``SmallTargetNet`` with two residual blocks more at 1/4 of the resolution (2× expansion),
-    where a 5–30 px target is 1–8 feature pixels and the features see ~30 px around each: the
-    scale at which the targets it misses against the ground are judged. Those misses are local
-    (a crop round the target does not bring them back), so capacity goes where their shape
-    and contrast are read, not where their context is. Its state holds ``SmallTargetNet``'s
-    under the same names, so it can start from those weights."""
-
-    def __init__(self) -> None:
-        super().__init__()
-        w3 = self.widths[3]
-        self.quarter_res.append(InvertedResidual(w3, expand=2))
-        self.quarter_res.append(InvertedResidual(w3, expand=2))
-
-
 # ------------------------------------------------------------------------------- U²-NetP
 
 
@@ -320,11 +282,7 @@ def normalise(pixels: Tensor) -> Tensor:
     return (pixels / 255.0 - MEAN) / STD
 
 
-ARCHITECTURES: dict[str, type[nn.Module]] = {
-    "cnn": SmallTargetNet,
-    "cnn-fine": FineDetailNet,
-    "u2netp": U2NetP,
-}
+ARCHITECTURES: dict[str, type[nn.Module]] = {"cnn": SmallTargetNet, "u2netp": U2NetP}
 
 
 def build(architecture: str) -> nn.Module:

@@ -42,9 +42,7 @@ alarms 0.006 → 0.009 per frame.
 *Fine-tuning.* ``init`` starts the network from another weights file instead of random
 weights (a new schedule, a new optimiser): to adapt the shipped detector to a user's own
 footage, or to give it a second cosine cycle at larger crops. The checkpoint records the
-SHA-256 of that file, so a resume from other initial weights is refused. A ``cnn-fine``
-network (``cnn`` with more blocks at 1/4 resolution, ``models.py``) can start from ``cnn``
-weights: its new blocks start as the identity, so it starts as that network.
+SHA-256 of that file, so a resume from other initial weights is refused.
 """
 
 from __future__ import annotations
@@ -70,7 +68,7 @@ from skydodge.perception.saliency.data import SaliencyDataset
 class TrainConfig(StrictModel):
     """A training run; validated at the edge and stored in the checkpoint and weights."""
 
-    architecture: Literal["cnn", "cnn-fine", "u2netp"] = "cnn"
+    architecture: Literal["cnn", "u2netp"] = "cnn"
     epochs: int = Field(10, ge=1)
     steps_per_epoch: int = Field(100, ge=1)
     batch_size: int = Field(16, ge=1)
@@ -395,18 +393,11 @@ def _initialise(network, init: Path, architecture: str) -> None:
     from skydodge.perception.saliency.infer import load_weights
 
     payload = load_weights(init)
-    grows = (payload["architecture"], architecture) in GROWN_FROM
-    if payload["architecture"] != architecture and not grows:
+    if payload["architecture"] != architecture:
         raise PerceptionError(
             f"--init {init} holds a {payload['architecture']} network, not {architecture}"
         )
-    missing, unexpected = network.load_state_dict(payload["state_dict"], strict=not grows)
-    if unexpected or any(".body." not in key for key in missing):
-        raise PerceptionError(f"--init {init} does not fit {architecture}: {missing or unexpected}")
-
-
-# A network that adds identity-initialised blocks to another can start from it (``models.py``).
-GROWN_FROM = {("cnn", "cnn-fine")}
+    network.load_state_dict(payload["state_dict"])
 
 
 def _save(out, checkpoint_path, config, frames, start, network, optimiser, history) -> None:
