@@ -74,10 +74,11 @@ def main() -> None:
     tiles, looked = [], 0
     for index in range(min(len(dataset), args.limit or len(dataset))):
         meta = dataset.meta.get(dataset.stems[index])
-        if args.horizon != "any" and meta is None:
-            raise SystemExit(f"{args.data} has no meta.jsonl to tell the horizon by")
-        if args.horizon != "any" and meta["above_horizon"] != (args.horizon == "above"):
-            continue
+        if args.horizon != "any":
+            if meta is None:
+                raise SystemExit(f"{args.data} has no meta.jsonl to tell the horizon by")
+            if meta["above_horizon"] != (args.horizon == "above"):
+                continue
         sample = dataset[index]
         truth = Truth.of(sample.mask)
         if truth is None or truth.band != args.band:
