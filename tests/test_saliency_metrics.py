@@ -128,6 +128,8 @@ def test_faint_and_unconfirmed_responses_are_ignored_and_a_miss_is_a_false_alarm
     faint[21, 31] = 0.4  # under the threshold's floor
     faint[40:42, 40:42] = 0.9  # above it, but its peak does not confirm it
     assert find_blobs(faint) == []
+    # At a lower confirmation level (measuring what the confirmation does), it is a blob.
+    assert [(b.x, b.y, b.pixels) for b in find_blobs(faint, confirm_peak=0.8)] == [(41, 41, 4)]
     miss = np.zeros((60, 80), np.float32)
     miss[5, 70] = 0.99
     score = score_frame(miss, target_mask())

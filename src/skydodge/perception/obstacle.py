@@ -92,8 +92,9 @@ class Blobs:
         return len(self.x)
 
 
-def label_blobs(saliency: np.ndarray) -> Blobs:
-    """The 8-connected blobs of a finite map (module doc, step 1)."""
+def label_blobs(saliency: np.ndarray, confirm_peak: float = CONFIRM_PEAK) -> Blobs:
+    """The 8-connected blobs of a finite map whose peak reaches ``confirm_peak`` (module doc,
+    step 1; another level only to measure what the confirmation does)."""
     binary = (saliency >= detection_threshold(saliency)).astype(np.uint8)
     count, labels = cv2.connectedComponents(binary, connectivity=8)
     inside = labels > 0
@@ -112,7 +113,7 @@ def label_blobs(saliency: np.ndarray) -> Blobs:
     cut_x = np.bincount(label, (cols == 0) | (cols == width - 1), n) > 0
     cut_y = np.bincount(label, (rows == 0) | (rows == height - 1), n) > 0
     order = np.lexsort((-mass, -peak))
-    order = order[peak[order] >= CONFIRM_PEAK]
+    order = order[peak[order] >= confirm_peak]
     return Blobs(
         x[order], y[order], pixels[order], peak[order], mass[order], cut_x[order], cut_y[order]
     )

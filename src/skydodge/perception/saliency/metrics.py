@@ -50,7 +50,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from skydodge.perception import PerceptionError
-from skydodge.perception.obstacle import label_blobs
+from skydodge.perception.obstacle import CONFIRM_PEAK, label_blobs
 
 if TYPE_CHECKING:
     from skydodge.perception.saliency.size import SizeCalibration
@@ -114,10 +114,10 @@ def clear_of_margin(box: tuple[int, int, int, int], shape: tuple[int, int]) -> b
     return x0 > 0 and y0 > 0 and x1 < width and y1 < height
 
 
-def find_blobs(saliency: np.ndarray) -> list[Blob]:
+def find_blobs(saliency: np.ndarray, confirm_peak: float = CONFIRM_PEAK) -> list[Blob]:
     """The blobs of a map (module doc), strongest first: the runtime extractor's blobs
     (``perception/obstacle.py``), so the evaluation scores what the tracker is given."""
-    blobs = label_blobs(saliency)
+    blobs = label_blobs(saliency, confirm_peak)
     return [
         Blob(float(x), float(y), int(n), float(p), float(m))
         for x, y, n, p, m in zip(
@@ -144,10 +144,13 @@ class FrameScore:
 
 
 def score_frame(
-    saliency: np.ndarray, mask: np.ndarray, size_calibration: SizeCalibration | None = None
+    saliency: np.ndarray,
+    mask: np.ndarray,
+    size_calibration: SizeCalibration | None = None,
+    confirm_peak: float = CONFIRM_PEAK,
 ) -> FrameScore:
     """Detection metrics of one map against its mask (module doc, steps 1–3)."""
-    blobs = find_blobs(saliency)
+    blobs = find_blobs(saliency, confirm_peak)
     truth = Truth.of(mask)
     if truth is None:
         return FrameScore("none", False, len(blobs), None, None)
