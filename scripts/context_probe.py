@@ -21,18 +21,13 @@ crop slid inside the frame where the target is near an edge.
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 import numpy as np
+from targets import add_detector_arguments, band_targets  # scripts/, on the path when run
 
 from skydodge.perception.saliency import make_method
 from skydodge.perception.saliency.data import SaliencyDataset
-from skydodge.perception.saliency.metrics import (
-    Truth,
-    clear_of_margin,
-    detecting_blob,
-    find_blobs,
-)
+from skydodge.perception.saliency.metrics import Truth, detecting_blob, find_blobs
 
 
 def found_on_crop(method, image: np.ndarray, truth: Truth, size: int) -> bool:
@@ -48,29 +43,19 @@ def found_on_crop(method, image: np.ndarray, truth: Truth, size: int) -> bool:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", type=Path, required=True)
-    parser.add_argument("--method", default="cnn")
-    parser.add_argument("--weights", type=Path, default=None, help="default: the shipped ones")
-    parser.add_argument("--band", default="10-100", choices=["<10", "10-100", ">100"])
+    add_detector_arguments(parser)
     parser.add_argument("--crop", type=int, action="append", help="crop sides (default 192 128 64)")
     args = parser.parse_args()
     crops = args.crop or [192, 128, 64]
 
     dataset = SaliencyDataset(args.data)
-    if not dataset.meta:
-        raise SystemExit(f"{args.data} has no meta.jsonl to tell the horizon by")
     method = make_method(args.method, args.weights)
     found: dict[bool, list[list[bool]]] = {True: [], False: []}  # above the horizon → rows
-    for index in range(len(dataset)):
-        sample = dataset[index]
-        truth = Truth.of(sample.mask)
-        if truth is None or truth.band != args.band:
-            continue
-        if not clear_of_margin(truth.box, sample.mask.shape):
-            continue
-        whole = detecting_blob(find_blobs(method.predict(sample.image)), truth) is not None
-        row = [whole] + [found_on_crop(method, sample.image, truth, size) for size in crops]
-        found[bool(dataset.meta[sample.stem]["above_horizon"])].append(row)
+    for above in found:
+        for sample, truth in band_targets(dataset, args.band, above=above):
+            whole = detecting_blob(find_blobs(method.predict(sample.image)), truth) is not None
+            crop_found = [found_on_crop(method, sample.image, truth, size) for size in crops]
+            found[above].append([whole, *crop_found])
 
     print(
         f"{args.band} px targets of {args.data}, found on the whole frame and on crops round them"

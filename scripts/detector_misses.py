@@ -21,15 +21,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 from gallery import draw_caption, write_grid  # scripts/, on the path when run as a script
+from targets import add_detector_arguments, band_targets
 
 from skydodge.perception.saliency import make_method
 from skydodge.perception.saliency.data import SaliencyDataset
-from skydodge.perception.saliency.metrics import (
-    Truth,
-    clear_of_margin,
-    detecting_blob,
-    find_blobs,
-)
+from skydodge.perception.saliency.metrics import Truth, detecting_blob, find_blobs
 
 HALF = 24  # half the crop's side, px
 ZOOM = 4
@@ -58,10 +54,7 @@ def tile(image: np.ndarray, mask: np.ndarray, truth: Truth, caption: str) -> np.
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", type=Path, required=True)
-    parser.add_argument("--method", default="cnn")
-    parser.add_argument("--weights", type=Path, default=None, help="default: the shipped ones")
-    parser.add_argument("--band", default="10-100", choices=["<10", "10-100", ">100"])
+    add_detector_arguments(parser)
     parser.add_argument("--horizon", default="below", choices=["below", "above", "any"])
     parser.add_argument("--limit", type=int, default=None, help="look at the first N frames")
     parser.add_argument("--count", type=int, default=12)
@@ -71,24 +64,14 @@ def main() -> None:
 
     dataset = SaliencyDataset(args.data)
     method = make_method(args.method, args.weights)
+    above = None if args.horizon == "any" else args.horizon == "above"
     tiles, looked = [], 0
-    for index in range(min(len(dataset), args.limit or len(dataset))):
-        meta = dataset.meta.get(dataset.stems[index])
-        if args.horizon != "any":
-            if meta is None:
-                raise SystemExit(f"{args.data} has no meta.jsonl to tell the horizon by")
-            if meta["above_horizon"] != (args.horizon == "above"):
-                continue
-        sample = dataset[index]
-        truth = Truth.of(sample.mask)
-        if truth is None or truth.band != args.band:
-            continue
-        if not clear_of_margin(truth.box, sample.mask.shape):
-            continue
+    for sample, truth in band_targets(dataset, args.band, args.limit, above):
         looked += 1
         saliency = method.predict(sample.image)
         if detecting_blob(find_blobs(saliency), truth) is not None:
             continue
+        meta = sample.meta
         kind = meta["intruder"] if meta else ""
         distance = f"{meta['range_m']:.0f} m" if meta else ""
         peak = float(saliency[sample.mask].max())
