@@ -8,8 +8,8 @@ A detection is a blob whose peak reaches the confirmation level (``perception/ob
 trade between hits and false alarms, one more willing to fire than the other. Scoring both over
 a range of levels tells a detector that separates targets from clutter better (more hits at
 every false-alarm rate) from one that only fires more readily. Each frame is scored by
-``detector eval``'s rule (``perception/saliency/metrics.py``); the level chosen for the
-runtime was chosen this way on the validation sets, never on the test set.
+``detector eval``'s rule (``perception/saliency/metrics.py``). The runtime's level was chosen
+by such a sweep on the validation sets, never on the test set.
 """
 
 from __future__ import annotations
@@ -43,7 +43,7 @@ def main() -> None:
         for index in frames:
             sample = dataset[index]
             saliency = method.predict(sample.image)
-            meta = dataset.meta.get(sample.stem) or {}
+            meta = sample.meta or {}
             for level in LEVELS:
                 score = score_frame(saliency, sample.mask, confirm_peak=level)
                 ground = score.band == "10-100" and meta.get("above_horizon") is False

@@ -12,10 +12,10 @@ back, the network does not see the target even alone, and the remedy lies at the
 scale. The crop centred on the target tells the network where to look, so this is a diagnosis,
 not a detector.
 
-For each target of the chosen size band and side of the horizon whose box is clear of the
-margin, the detection rule (``perception/saliency/metrics.py``: the strongest blob's centroid
-inside the target's box grown by 3 px) is applied to the whole frame and to each crop, the
-crop slid inside the frame where the target is near an edge.
+For each target of the chosen size band whose box is clear of the margin, above and below
+the horizon apart, the detection rule (``perception/saliency/metrics.py``: the strongest
+blob's centroid inside the target's box grown by 3 px) is applied to the whole frame and to
+each crop, the crop slid inside the frame where the target is near an edge.
 """
 
 from __future__ import annotations
