@@ -219,6 +219,9 @@ def detector_train(
             min=0.0, max=1.0, help="Share of each batch drawn in proportion to its frame's loss."
         ),
     ] = 0.0,
+    camera: Annotated[
+        str, typer.Option(help="The random camera's ranges: standard or mild (augment.py).")
+    ] = "standard",
     seed: Annotated[int, typer.Option(min=0)] = 0,
     init: Annotated[
         Path | None,
@@ -251,6 +254,7 @@ def detector_train(
                 "hard_negatives": hard_negatives,
                 "hard_negatives_from": hard_negatives_from,
                 "hard_frames": hard_frames,
+                "camera": camera,
                 "seed": seed,
             },
             "detector train options",

@@ -61,7 +61,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
 from skydodge.config import StrictModel, atomic_write_bytes, atomic_write_text
 from skydodge.perception import PerceptionError
-from skydodge.perception.saliency.augment import augment, sample_crop
+from skydodge.perception.saliency.augment import CAMERAS, augment, sample_crop
 from skydodge.perception.saliency.data import SaliencyDataset
 
 
@@ -86,6 +86,9 @@ class TrainConfig(StrictModel):
     )
     hard_frames: float = Field(
         0.0, ge=0, le=1, description="share of each batch drawn in proportion to its frame's loss"
+    )
+    camera: Literal["standard", "mild"] = Field(
+        "standard", description="the random camera's ranges (augment.py)"
     )
     validation_frames: int = Field(
         200, ge=1, description="frames held out of --data when no --val is given"
@@ -146,11 +149,12 @@ class Frames:
         the (B,) indices of the frames they were cut from."""
         pixels, masks = [], []
         indices = self.draw(config.batch_size, config.hard_frames, rng)
+        camera = CAMERAS[config.camera]
         for index in indices:
             image, mask = sample_crop(
                 self.images[index], self.masks[index], config.crop_size, config.on_target, rng
             )
-            image, mask = augment(image, mask, rng)
+            image, mask = augment(image, mask, rng, camera)
             pixels.append(image.transpose(2, 0, 1))
             masks.append(mask[None])
         return np.stack(pixels).astype(np.float32), np.stack(masks).astype(np.float32), indices
