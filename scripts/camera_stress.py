@@ -17,14 +17,14 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Callable
-from pathlib import Path
 
 import cv2
 import numpy as np
+from targets import add_comparison_arguments, rates, tally  # scripts/, on the path when run
 
 from skydodge.perception.saliency import make_method
 from skydodge.perception.saliency.data import SaliencyDataset
-from skydodge.perception.saliency.metrics import BANDS_FROM_10PX, score_frame
+from skydodge.perception.saliency.metrics import score_frame
 
 Degradation = Callable[[np.ndarray, np.random.Generator], np.ndarray]
 
@@ -85,10 +85,7 @@ CAMERAS: dict[str, Degradation] = {
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", type=Path, required=True)
-    parser.add_argument("--method", default="cnn")
-    parser.add_argument("--weights", type=Path, action="append", help="repeat (default: shipped)")
-    parser.add_argument("--limit", type=int, default=None, help="only the first N frames")
+    add_comparison_arguments(parser)
     args = parser.parse_args()
 
     dataset = SaliencyDataset(args.data)
@@ -97,31 +94,23 @@ def main() -> None:
         str(w or "shipped " + args.method): make_method(args.method, w)
         for w in args.weights or [None]
     }
-    # Per camera, detector and frame: (from 10 px, below the horizon at 10-100 px, detected,
-    # false alarms).
-    table = np.zeros((len(CAMERAS), len(methods), len(frames), 4))
+    tallies = np.zeros((len(CAMERAS), len(methods), len(frames), 4))  # ``tally`` rows
     for index in frames:
         sample = dataset[index]
-        meta = sample.meta or {}
         for c, degrade in enumerate(CAMERAS.values()):
             image = degrade(sample.image, np.random.default_rng(index))
             for m, method in enumerate(methods.values()):
                 score = score_frame(method.predict(image), sample.mask)
-                ground = score.band == "10-100" and meta.get("above_horizon") is False
-                big = score.band in BANDS_FROM_10PX
-                table[c, m, index] = big, ground, score.detected, score.false_alarms
+                tallies[c, m, index] = tally(score, sample.meta)
 
     print(f"{args.data} ({len(frames)} frames): Pd (>= 10 px) / Pd (10-100 px below the horizon)")
     print("/ false alarms per frame, for each detector")
     for m, name in enumerate(methods):
         print(f"  [{m}] {name}")
     for c, camera in enumerate(CAMERAS):
-        cells = []
-        for m in range(len(methods)):
-            big, ground, detected, alarms = table[c, m].T
-            pd_big = (detected * big).sum() / max(big.sum(), 1)
-            pd_ground = (detected * ground).sum() / max(ground.sum(), 1)
-            cells.append(f"{pd_big:.3f} / {pd_ground:.3f} / {alarms.mean():.4f}")
+        cells = [
+            "{:.3f} / {:.3f} / {:.4f}".format(*rates(tallies[c, m])) for m in range(len(methods))
+        ]
         print(f"  {camera:<42} " + "   ".join(cells))
 
 

@@ -15,48 +15,38 @@ by such a sweep on the validation sets, never on the test set.
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 import numpy as np
+from targets import add_comparison_arguments, rates, tally  # scripts/, on the path when run
 
 from skydodge.perception.saliency import make_method
 from skydodge.perception.saliency.data import SaliencyDataset
-from skydodge.perception.saliency.metrics import BANDS_FROM_10PX, score_frame
+from skydodge.perception.saliency.metrics import score_frame
 
 LEVELS = (0.5, 0.8, 0.9, 0.95, 0.98, 0.99, 0.995, 0.998)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", type=Path, required=True)
-    parser.add_argument("--method", default="cnn")
-    parser.add_argument("--weights", type=Path, action="append", help="repeat (default: shipped)")
-    parser.add_argument("--limit", type=int, default=None, help="only the first N frames")
+    add_comparison_arguments(parser)
     args = parser.parse_args()
 
     dataset = SaliencyDataset(args.data)
     frames = range(min(len(dataset), args.limit or len(dataset)))
     for weights in args.weights or [None]:
         method = make_method(args.method, weights)
-        # Per frame and level: (from 10 px, below the horizon at 10-100 px, detected, alarms).
-        rows = []
+        tallies = np.zeros((len(LEVELS), len(frames), 4))  # per level and frame: ``tally``
         for index in frames:
             sample = dataset[index]
             saliency = method.predict(sample.image)
-            meta = sample.meta or {}
-            for level in LEVELS:
+            for j, level in enumerate(LEVELS):
                 score = score_frame(saliency, sample.mask, confirm_peak=level)
-                ground = score.band == "10-100" and meta.get("above_horizon") is False
-                big = score.band in BANDS_FROM_10PX
-                rows.append((big, ground, score.detected, score.false_alarms))
-        table = np.array(rows, float).reshape(len(frames), len(LEVELS), 4)
-        big, ground, detected, alarms = np.moveaxis(table, 2, 0)
+                tallies[j, index] = tally(score, sample.meta)
         print(f"{weights or 'shipped ' + args.method} on {args.data} ({len(frames)} frames)")
         print("  level  Pd (>= 10 px)  Pd (10-100 px below the horizon)  false alarms per frame")
         for j, level in enumerate(LEVELS):
-            pd_big = (detected[:, j] * big[:, j]).sum() / max(big[:, j].sum(), 1)
-            pd_ground = (detected[:, j] * ground[:, j]).sum() / max(ground[:, j].sum(), 1)
-            print(f"  {level:<6} {pd_big:13.3f}  {pd_ground:32.3f}  {alarms[:, j].mean():22.4f}")
+            pd_big, pd_ground, alarms = rates(tallies[j])
+            print(f"  {level:<6} {pd_big:13.3f}  {pd_ground:32.3f}  {alarms:22.4f}")
 
 
 if __name__ == "__main__":
