@@ -4,7 +4,7 @@ import pytest
 from skydodge.config import ConfigError, validate
 from skydodge.envs.avoid import AvoidTask, EnvConfig
 from skydodge.pipeline import AGENTS, AgentSpec, Sensed, make_agent
-from skydodge.shipped import POLICY, shipped
+from skydodge.shipped import POLICY, display_path, shipped
 from skydodge.sim.encounters import resolve_suite
 
 
@@ -30,6 +30,13 @@ def test_state_agents_answer_every_encounter_and_time_their_policy(name, sensed)
 
 def test_the_oracle_flies_the_shipped_policy():
     assert AgentSpec(name="oracle").policy_path == shipped(POLICY)
+
+
+def test_results_name_a_shipped_file_by_its_place_in_the_checkout(tmp_path):
+    """Committed results must not name the machine that wrote them."""
+    assert display_path(shipped(POLICY)) == f"models/{POLICY}"
+    own = tmp_path / POLICY  # the same name elsewhere is the user's own file
+    assert display_path(own) == str(own)
     assert AgentSpec(name="geometric").policy_path is None
 
 

@@ -29,3 +29,13 @@ def shipped(name: str) -> Path:
         f"shipped file {name!r} not found in {' or '.join(str(f) for f in _CANDIDATES)}; "
         "its model card says which command makes it"
     )
+
+
+def display_path(path: Path) -> str:
+    """``path`` as a result file records it: a shipped file as ``models/NAME``, where it lies in
+    every checkout, so that a committed result does not name the machine that wrote it; any
+    other path as given."""
+    path = Path(path)
+    if any(path.resolve().parent == folder for folder in _CANDIDATES):
+        return f"models/{path.name}"
+    return str(path)

@@ -26,6 +26,7 @@ from rich.progress import Progress
 from skydodge.envs.avoid import EnvConfig
 from skydodge.eval.runner import RunConfig, encounter_seeds, fly, resolve_eval_suite, run_suite
 from skydodge.pipeline import AgentSpec, make_agent
+from skydodge.shipped import display_path
 from skydodge.sim.camera import PinholeCamera
 from skydodge.sim.render import Renderer
 
@@ -82,7 +83,7 @@ def run_pipeline_benchmark(
         bar.advance(task)
     return results | {
         "agent": agent.name,
-        "policy": str(agent.policy_path) if agent.policy_path else None,
+        "policy": display_path(agent.policy_path) if agent.policy_path else None,
         "suite_encounters": suite_encounters,
         "chunk": run.chunk,
     }

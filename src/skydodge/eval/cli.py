@@ -17,6 +17,7 @@ from rich.console import Console
 from rich.table import Table
 
 from skydodge.config import atomic_write_text
+from skydodge.shipped import display_path
 
 console = Console()
 
@@ -118,7 +119,7 @@ def eval_command(
     summary = {
         "suite": suite,
         "agent": agent.value,
-        "policy": str(run.agent.policy_path) if run.agent.policy_path else None,
+        "policy": display_path(run.agent.policy_path) if run.agent.policy_path else None,
         "results": str(records),
         **summarise(done.results),
         "encounters_flown": done.flown,
