@@ -54,5 +54,5 @@ def test_the_mild_camera_keeps_the_faintest_targets_but_not_a_different_average_
 
 
 def test_an_unknown_camera_is_refused_by_name():
-    with pytest.raises(ValueError, match="camera"):
+    with pytest.raises(ValueError, match="unknown camera 'harsh'; the presets are standard, mild"):
         TrainConfig(camera="harsh")

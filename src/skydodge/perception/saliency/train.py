@@ -87,13 +87,18 @@ class TrainConfig(StrictModel):
     hard_frames: float = Field(
         0.0, ge=0, le=1, description="share of each batch drawn in proportion to its frame's loss"
     )
-    camera: Literal["standard", "mild"] = Field(
-        "standard", description="the random camera's ranges (augment.py)"
-    )
+    camera: str = Field("standard", description="the random camera's ranges: a key of CAMERAS")
     validation_frames: int = Field(
         200, ge=1, description="frames held out of --data when no --val is given"
     )
     seed: int = Field(0, ge=0)
+
+    @field_validator("camera")
+    @classmethod
+    def _known_camera(cls, camera: str) -> str:
+        if camera not in CAMERAS:
+            raise ValueError(f"unknown camera {camera!r}; the presets are {', '.join(CAMERAS)}")
+        return camera
 
     @field_validator("crop_size")
     @classmethod
