@@ -15,8 +15,6 @@ to ``rbf-ac+demos``'s (its steps include the demonstrated ones: ``train.py``).
 
 from __future__ import annotations
 
-import multiprocessing
-from concurrent.futures import ProcessPoolExecutor
 from io import BytesIO
 from pathlib import Path
 
@@ -28,6 +26,7 @@ from skydodge.control import ControlError
 from skydodge.control.baselines import load_policy
 from skydodge.control.evaluate import evaluate
 from skydodge.control.train import TrainConfig, read_evals, train, write_summary
+from skydodge.parallel import spawn_pool
 from skydodge.sim.encounters import resolve_suite
 
 LABELS = {"rbf-ac+demos": "rbf-ac", "rbf-ac": "rbf-ac", "sac": "sac", "ppo": "ppo"}
@@ -86,9 +85,8 @@ def compare(
         for label in labels
         for seed in seeds
     }
-    context = multiprocessing.get_context("spawn")  # torch and threads do not survive fork well
     with (
-        ProcessPoolExecutor(jobs, mp_context=context) as pool,
+        spawn_pool(jobs) as pool,
         Progress(disable=not progress, transient=True) as bar,
     ):
         task = bar.add_task(f"{len(runs)} training runs", total=len(runs))

@@ -40,11 +40,10 @@ from __future__ import annotations
 
 import hashlib
 import json
-import multiprocessing
 import os
 import time
 from collections.abc import Callable, Iterator
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -58,6 +57,7 @@ from skydodge.envs.avoid import AvoidTask, EnvConfig
 from skydodge.eval import EvalError
 from skydodge.eval.metrics import EncounterResult
 from skydodge.geometry import wrap_angle
+from skydodge.parallel import spawn_pool, threads_per_worker
 from skydodge.pipeline import Agent, AgentSpec, Decision, Sensed, make_agent
 from skydodge.sim.camera import PinholeCamera
 from skydodge.sim.encounters import EncounterSpec, EncounterSuite, generate_suite, resolve_suite
@@ -398,16 +398,13 @@ Task = tuple[list[int], list[EncounterSpec], int, RunConfig]
 
 
 def run_local(tasks: list[Task], workers: int) -> Iterator[list[dict]]:
-    """Chunks in this process (one worker) or a pool of fresh ``spawn`` processes."""
+    """Chunks in this process (one worker) or a pool of processes (``parallel.py``)."""
     if workers == 1:
         for task in tasks:
             yield fly_chunk(*task)
         return
-    # Each worker's networks get its share of the cores: ONNX Runtime and PyTorch would each
-    # start a thread per core in every worker, and threads that outnumber the cores wait.
-    threads = max(1, (os.cpu_count() or 1) // workers)
-    context = multiprocessing.get_context("spawn")  # no fork: the renderer and torch hold threads
-    with ProcessPoolExecutor(workers, mp_context=context) as pool:
+    threads = threads_per_worker(workers)
+    with spawn_pool(workers) as pool:
         futures = [pool.submit(fly_chunk, *task, threads) for task in tasks]
         for future in as_completed(futures):
             yield future.result()

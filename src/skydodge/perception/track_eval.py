@@ -70,10 +70,7 @@ and a clutter spot's centre reach 1, so both pass the extractor's confirmation
 
 from __future__ import annotations
 
-import multiprocessing
-import os
 from collections.abc import Callable, Iterable, Iterator
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -84,6 +81,7 @@ from rich.progress import track
 from skydodge.config import StrictModel, validate
 from skydodge.envs.avoid import AvoidTask, EnvConfig
 from skydodge.geometry import wrap_angle
+from skydodge.parallel import spawn_pool, threads_per_worker
 from skydodge.perception.recording import Detection, Encounter, FrameTruth, Recording
 from skydodge.perception.saliency import SaliencyMethod, make_method
 from skydodge.perception.saliency.metrics import GROW_PX, SIZE_BANDS, clear_of_margin, size_band
@@ -468,10 +466,9 @@ def detect_suite(
         return
     source = detector.source
     if not source.threads:
-        source = replace(source, threads=max(1, (os.cpu_count() or 1) // workers))
-    context = multiprocessing.get_context("spawn")  # no fork: the renderer and ONNX hold threads
+        source = replace(source, threads=threads_per_worker(workers))
     args = (source, detector.config, detector.tracker, detector.seed)
-    with ProcessPoolExecutor(workers, context, _start_worker, args) as pool:
+    with spawn_pool(workers, _start_worker, args) as pool:
         yield from pool.map(_detect_in_worker, range(len(specs)), specs)
 
 
