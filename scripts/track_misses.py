@@ -22,9 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
+from skydodge.config import validate
 from skydodge.envs.avoid import EnvConfig
 from skydodge.perception.recording import Recording
-from skydodge.perception.saliency import make_method
 from skydodge.perception.saliency.metrics import SIZE_BANDS, size_band
 from skydodge.perception.track_eval import MIN_PIXELS, make_observer, on_target
 from skydodge.perception.tracker import TrackerConfig
@@ -43,11 +43,10 @@ def main() -> None:
     args = parser.parse_args()
 
     recording = Recording.load(args.recording)
-    config = EnvConfig.model_validate(recording.meta["env_config"])
-    calibration = make_method(recording.meta["method"]).size_calibration
+    config = validate(EnvConfig, recording.meta["env_config"], f"{args.recording} (env_config)")
     counts: Counter = Counter()
     for encounter in recording.encounters:
-        observer = make_observer(config, TrackerConfig(), calibration)
+        observer = make_observer(config, TrackerConfig())  # sizes are recorded calibrated
         shape = (observer.height, observer.width)
         for truth, found in encounter.detections:
             attitude = ([truth.roll], [truth.heading_offset], [truth.pitch])
