@@ -15,15 +15,13 @@ from a generator seeded by the frame's index, so every detector sees the same fr
 
 from __future__ import annotations
 
-import argparse
 from collections.abc import Callable
 
 import cv2
 import numpy as np
-from targets import add_comparison_arguments, rates, tally  # scripts/, on the path when run
+from targets import parse_comparison, rates, tally  # scripts/, on the path when run
 
 from skydodge.perception.saliency import make_method
-from skydodge.perception.saliency.data import SaliencyDataset
 from skydodge.perception.saliency.metrics import score_frame
 
 Degradation = Callable[[np.ndarray, np.random.Generator], np.ndarray]
@@ -84,12 +82,7 @@ CAMERAS: dict[str, Degradation] = {
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    add_comparison_arguments(parser)
-    args = parser.parse_args()
-
-    dataset = SaliencyDataset(args.data)
-    frames = range(min(len(dataset), args.limit or len(dataset)))
+    args, dataset, frames = parse_comparison(__doc__.splitlines()[0])
     methods = {
         str(w or "shipped " + args.method): make_method(args.method, w)
         for w in args.weights or [None]

@@ -14,25 +14,17 @@ by such a sweep on the validation sets, never on the test set.
 
 from __future__ import annotations
 
-import argparse
-
 import numpy as np
-from targets import add_comparison_arguments, rates, tally  # scripts/, on the path when run
+from targets import parse_comparison, rates, tally  # scripts/, on the path when run
 
 from skydodge.perception.saliency import make_method
-from skydodge.perception.saliency.data import SaliencyDataset
 from skydodge.perception.saliency.metrics import score_frame
 
 LEVELS = (0.5, 0.8, 0.9, 0.95, 0.98, 0.99, 0.995, 0.998)
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    add_comparison_arguments(parser)
-    args = parser.parse_args()
-
-    dataset = SaliencyDataset(args.data)
-    frames = range(min(len(dataset), args.limit or len(dataset)))
+    args, dataset, frames = parse_comparison(__doc__.splitlines()[0])
     for weights in args.weights or [None]:
         method = make_method(args.method, weights)
         tallies = np.zeros((len(LEVELS), len(frames), 4))  # per level and frame: ``tally``

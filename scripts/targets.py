@@ -58,12 +58,18 @@ def band_targets(
             yield sample, truth
 
 
-def add_comparison_arguments(parser: argparse.ArgumentParser) -> None:
-    """The dataset and the detectors to score on it, one ``--weights`` each."""
+def parse_comparison(description: str) -> tuple[argparse.Namespace, SaliencyDataset, range]:
+    """The comparison scripts' arguments (the dataset and the detectors to score on it, one
+    ``--weights`` each), their dataset, and the indices of the frames to score (the first
+    ``--limit``)."""
+    parser = argparse.ArgumentParser(description=description)
     parser.add_argument("--data", type=Path, required=True)
     parser.add_argument("--method", default="cnn")
     parser.add_argument("--weights", type=Path, action="append", help="repeat (default: shipped)")
     parser.add_argument("--limit", type=int, default=None, help="only the first N frames")
+    args = parser.parse_args()
+    dataset = SaliencyDataset(args.data)
+    return args, dataset, range(min(len(dataset), args.limit or len(dataset)))
 
 
 def tally(score: FrameScore, meta: dict | None) -> tuple[bool, bool, bool, int]:
