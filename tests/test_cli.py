@@ -3,6 +3,7 @@ import subprocess
 import sys
 
 import imageio.v2 as imageio
+import pytest
 from typer.testing import CliRunner
 
 from skydodge.cli import app
@@ -72,6 +73,7 @@ def test_unknown_suite_is_one_clear_line(tmp_path):
     assert not (tmp_path / "x.mp4").exists()
 
 
+@pytest.mark.slow
 def test_the_demo_flies_the_vision_agent_and_the_unequipped_aircraft(tmp_path, monkeypatch):
     # The demo end to end on a short head-on encounter: the full one is what `skydodge demo`
     # flies (the shipped detector, tracker and policy, the video, the summary and the table).
@@ -93,8 +95,9 @@ def test_the_demo_flies_the_vision_agent_and_the_unequipped_aircraft(tmp_path, m
     assert summary["encounter"] == "demo-short" and "vision" in result.output
     assert (vision["agent"], unequipped["agent"]) == ("vision", "none")
     assert unequipped["avoiding_s"] is None and "avoiding from" in result.output
-    if vision["avoiding_s"] is not None:  # it avoids only what it tracks
-        assert vision["first_track_s"] <= vision["avoiding_s"]
+    # With the shipped models the vision agent avoids this intruder, and only once it tracks it.
+    assert vision["avoiding_s"] is not None and vision["first_track_s"] is not None
+    assert vision["first_track_s"] <= vision["avoiding_s"]
     assert unequipped["outcome"] in ("NMAC", "collision") and unequipped["min_separation_m"] < 30
     frames = imageio.mimread(tmp_path / "demo.mp4", memtest=False)
     assert frames[0].shape == (480, 640 + 480, 3) and len(frames) >= 20

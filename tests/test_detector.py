@@ -140,6 +140,7 @@ def test_damaged_weights_are_reported_by_name(tmp_path, weights):
         load_weights(other)
 
 
+@pytest.mark.slow
 def test_a_resumed_run_finishes_with_the_same_weights(sky, tmp_path):
     data, val = sky
     straight = tmp_path / "straight.pt"
@@ -159,6 +160,7 @@ def test_a_resumed_run_finishes_with_the_same_weights(sky, tmp_path):
     assert len(log) == 3 and log[0].startswith("epoch,step,lr,train_loss")
 
 
+@pytest.mark.slow
 def test_training_refuses_to_overwrite_or_to_resume_something_else(sky, tmp_path):
     data, val = sky
     out = tmp_path / "run.pt"
@@ -171,6 +173,7 @@ def test_training_refuses_to_overwrite_or_to_resume_something_else(sky, tmp_path
         train(data, tmp_path / "new.pt", TINY, val, resume=True, progress=False)
 
 
+@pytest.mark.slow
 def test_fine_tuning_starts_from_its_weights_and_resumes_only_from_them(sky, tmp_path):
     data, val = sky
     base = tmp_path / "base.pt"
@@ -249,6 +252,7 @@ def test_hard_frames_are_drawn_by_their_losses_and_none_changes_nothing(sky):
     assert np.all(drawn[8:] == 3) and len(set(drawn[:8])) > 1
 
 
+@pytest.mark.slow
 def test_training_learns_to_find_the_blob(sky, tmp_path):
     """A fixed-seed short run on easy frames finds the blobs on frames it has not seen."""
     data, val = sky
@@ -269,6 +273,7 @@ def test_training_learns_to_find_the_blob(sky, tmp_path):
     assert history[-1]["val_maxF"] > 0.85 and history[-1]["val_Pd"] > 0.75
 
 
+@pytest.mark.slow
 def test_retraining_over_calibrated_weights_says_their_calibration_is_stale(sky, tmp_path):
     from typer.testing import CliRunner
 

@@ -1,8 +1,8 @@
-"""Validated configuration: pydantic models in, TOML files in and out.
+"""Validated configuration: pydantic models in, TOML files in.
 
 Each part of skydodge owns the pydantic model of its own settings (the camera in
 ``sim/camera.py``, the airframe in ``sim/ownship.py`` …) so that a reader finds a setting next to
-the code that uses it. This module holds what they share: the strict base class, and TOML I/O
+the code that uses it. This module holds what they share: the strict base class, and TOML input
 that turns a bad file into a :class:`~skydodge.errors.ConfigError` naming the file and the field.
 """
 
@@ -18,7 +18,6 @@ from pathlib import Path
 from typing import TypeVar
 
 import numpy as np
-import tomli_w
 from pydantic import BaseModel, ConfigDict, ValidationError
 
 from skydodge.errors import ConfigError, SkydodgeError
@@ -122,8 +121,3 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
 def atomic_write_text(path: str | os.PathLike, text: str) -> None:
     """Text version of :func:`atomic_write_bytes` (UTF-8)."""
     atomic_write_bytes(path, text.encode("utf-8"))
-
-
-def save_toml(config: BaseModel, path: str | os.PathLike) -> None:
-    """Write a config model as TOML, atomically."""
-    atomic_write_text(path, tomli_w.dumps(config.model_dump(mode="json", exclude_none=True)))

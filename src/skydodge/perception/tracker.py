@@ -11,14 +11,12 @@ State and model
     so a constant-velocity model ``F = [[I, dt·I], [0, I]]`` on ``(a, b, c)`` is *exact*: the
     bearing's acceleration as the target sweeps past near the closest approach, and the ever
     faster growth of the target, come out of the model instead of lagging behind it. A
-    constant-velocity filter on ``(u, v, ln O)``, this module's first version, lags exactly
-    there, where the target is big enough to matter (the tests hold the two to a synthetic
-    encounter). On rendered encounters the gain is smaller than the geometry promises, because
-    a real target's pixel count grows faster than ``1/x²`` in the last seconds (its aspect
-    changes as it sweeps past, and thin wings cross the detection threshold), so ``c`` is not
-    quite linear there: 0.5-s prediction RMSE 11.6 px against 12.7 (CV in the image), median
-    τ error 0.23 against 0.41, on 20 ``validation`` encounters with the truth-noise source
-    (scored then on every frame, targets cut by the margin included; ``track_eval.py``).
+    constant-velocity filter on ``(u, v, ln O)`` lags exactly there, where the target is big
+    enough to matter (the tests hold the two to a synthetic encounter). On rendered encounters
+    the gain is smaller than the geometry promises, because a real target's pixel count grows
+    faster than ``1/x²`` in the last seconds (its aspect changes as it sweeps past, and thin
+    wings cross the detection threshold), so ``c`` is not quite linear there (the comparison:
+    ``docs/results/tracking/NOTES.md``, "Moved from the code").
 
     Why ``O``: the pixel count is what the detector measures, and ``√O ∝ 1/x`` holds for any
     shape seen from a fixed aspect; a flapping bird or a turning aircraft changes its area,
@@ -54,13 +52,8 @@ Measurement
     several-fold with its aspect as it sweeps past, and the share of it above the threshold
     grows with its size, so the count grows faster than ``1/x²`` near the closest approach.
     Trusted more, it reads as a faster approach (a short τ) and bends the predicted path early;
-    trusted less, τ comes late. On the 100 ``validation`` encounters (truth-noise source, scored
-    as ``track_eval.py`` does) the 0.5-s prediction RMSE is 4.42 px with ``s₀ = 0.45`` and 4.15
-    with 0.6, τ's median error 0.18 and 0.20; a faster size process (``accel_size_s2`` 0.3
-    instead of 0.1) leaves the RMSE as it is and lets the lossy observer's (30% of the frames
-    dropped) grow from 4.4 to 4.7 px, and with the shipped CNN to 10.9 px against 6.5. (The
-    first 40 of these encounters alone preferred 0.45 and 0.3: the error is made by a few
-    frames near the closest approach, and 40 encounters hold too few of them to choose by.)
+    trusted less, τ comes late (``docs/results/tracking/NOTES.md``, "Noise settings", has the
+    figures of that trade).
 
     A blob cut by the image's margin is a *partial* measurement (``obstacle.py``, step 4): its
     ``ln O`` is NaN in ``z`` and the update uses ``(u, v)`` alone (the exact marginal: their
@@ -83,19 +76,14 @@ Track life
     a row, or as soon as it is predicted to have passed the camera's plane (``c ≤ 0``). Only
     confirmed tracks are reported.
 
-    The gate, the re-acquisition radius and the coasting were widened together for the
-    third-stage detector (2026-12-17): ``gate_chi2`` 13.8 → 18.4 (99.9% → 99.99% of a true
-    detection's ``d²``), ``reacquire_sizes`` 3 → 5, ``max_coast`` 10 → 20 frames (2 s). Near
-    the closest approach the prediction lags the target by a good part of its size, and the
-    detector loses an aircraft against the ground for a second or more; a track whose gate
-    rejected the target, or that had coasted its 10 frames, was lost, and the track that
-    followed restarted its size on the first blobs it found. On the stage-3 CNN's detections
-    of the 100 ``validation`` encounters (``track replay``; the ``tracking`` suite chose
-    nothing) track held 87.2% → 89.5%, 0.5-s RMSE 7.23 → 4.94 px, τ's median error 28.1% →
-    27.5% (the first half's unchanged), false tracks 1 → 1, the first two better on both
-    halves of the suite; the lossy observer's RMSE 6.91 → 7.62 px. On the stage-2 CNN's
-    detections: 84.9% → 85.8%, 5.13 → 4.75 px, 31.3% → 29.0%, 3 → 3 false tracks
-    (``docs/results/tracking/NOTES.md`` has the table).
+    The gate (``gate_chi2`` 18.4: 99.99% of a true detection's ``d²``), the re-acquisition
+    radius (``reacquire_sizes`` 5) and the coasting (``max_coast`` 20 frames, 2 s) are wide
+    together because near the closest approach the prediction lags the target by a good part
+    of its size, and the detector loses an aircraft against the ground for a second or more:
+    a track whose gate rejects the target, or that stops coasting too soon, is lost, and the
+    track that follows restarts its size on the first blobs it finds. The price is paid by a
+    lossy observer, whose longer coasts predict from an older state
+    (``docs/results/tracking/NOTES.md`` has the table these settings were chosen by).
 
 Time to collision
     Range over closing speed, the evaluation's definition: with ``p = (c, a/f, b/f)`` (the
@@ -107,8 +95,8 @@ Time to collision
     how soon (τ ± σ), and how sure that it is coming at all (the flag). A young track of a
     one-pixel target has a good τ long before the flag is raised, since its size is counted in
     whole pixels and its growth takes seconds to stand out of the counting; folding the flag
-    into τ (this module's earlier version: τ infinite unless closing) threw that estimate away
-    on a third of the frames with a true τ under 10 s.
+    into τ (τ infinite unless closing) would throw that estimate away on a third of the frames
+    with a true τ under 10 s.
 """
 
 from __future__ import annotations

@@ -43,9 +43,10 @@ All integrators start at JSBSim's full trim (``simulation/do_simple_trim = 1``: 
 trim, aileron and rudder for steady wings-level flight), so the autopilot engages without a bump;
 without the trim, throttle and speed swing by ~6 m/s for the first 20 s.
 
-Measured response (``uv run python -m skydodge.sim.jsbsim_ownship``)
---------------------------------------------------------------------
-Default config (φ_max 35°, p_max 60°/s, τ_φ 0.4 s, k_ψ 2), 50 m/s at 1000 m, a 30° heading step
+Measured response
+-----------------
+A one-off measurement with :func:`heading_step` (the tests check looser bounds), in the
+default config (φ_max 35°, p_max 60°/s, τ_φ 0.4 s, k_ψ 2), 50 m/s at 1000 m, a 30° heading step
 flown with φ_ref = φ_max:
 
 =====================  ========================  ==================
@@ -80,7 +81,6 @@ Velocities are JSBSim's ``velocities/v-{north,east,down}-fps``; airspeed is true
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass
 
 import jsbsim
@@ -90,7 +90,6 @@ from skydodge.errors import SimError
 from skydodge.geometry import GRAVITY, wrap_angle
 from skydodge.sim.ownship import (
     AirframeConfig,
-    KinematicOwnship,
     OwnshipModel,
     OwnshipState,
     bank_command,
@@ -442,34 +441,3 @@ def heading_step(
         airspeed=np.array([s.airspeed[0] for s in states]),
         target=step,
     )
-
-
-def _report() -> None:
-    """Print the measured heading-step response quoted in the module docstring."""
-    config = AirframeConfig(airspeed=50.0)
-    print("30° heading step, φ_ref = φ_max; settling to 2°, excursions from the reset values")
-    for speed in (30.0, 40.0, 50.0, 60.0):
-        for name, model in (
-            ("jsbsim", JSBSimOwnship(config)),
-            ("kinematic", KinematicOwnship(config)),
-        ):
-            for step_deg in (30.0, -30.0):
-                r = heading_step(model, math.radians(step_deg), config.max_bank, speed)
-                print(
-                    f"{speed:4.0f} m/s {name:>9} {step_deg:+4.0f}°: "
-                    f"settle {r.settling_time(math.radians(2.0)):4.1f} s, "
-                    f"overshoot {math.degrees(r.overshoot):4.2f}°, "
-                    f"peak bank {math.degrees(np.abs(r.roll).max()):5.2f}°, "
-                    f"altitude ±{np.abs(r.altitude - r.altitude[0]).max():4.2f} m, "
-                    f"airspeed ±{np.abs(r.airspeed - speed).max():4.2f} m/s"
-                )
-    model = JSBSimOwnship(config)
-    model.reset(np.array([[0.0, 0.0, -1000.0]]), np.zeros(1), np.array([50.0]))
-    start = time.perf_counter()
-    model.step(np.zeros(1), np.full(1, config.max_bank), 60.0)
-    rate = 60.0 / model.dt / (time.perf_counter() - start)
-    print(f"one aircraft: {rate:,.0f} sim steps/s at dt = {model.dt:.4f} s")
-
-
-if __name__ == "__main__":
-    _report()

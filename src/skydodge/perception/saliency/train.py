@@ -22,7 +22,7 @@ pixels (``hard_negatives``, a share of the crop): the mean over 16,384 pixels ba
 a bright patch of ground texture, and that patch is exactly what becomes a false alarm. It is
 switched on only after ``hard_negatives_from`` of the run: mined from the first step, it pushes
 down the strongest response of a network that cannot yet tell a target from clutter, and the
-network learns to see nothing (300 steps found no target at all, against 7% without it).
+network learns to see nothing (``models/detector_cnn.md`` has the trial).
 
 *Hard frames.* A share ``hard_frames`` of each batch is drawn not uniformly but in proportion
 to each frame's loss when it was last drawn (frames not yet drawn count at the mean of those
@@ -31,11 +31,7 @@ on its own training frames (``models/detector_cnn.md``), and a uniform draw show
 gets wrong no more often than the many it already gets right. The rest of the batch stays
 uniform, so every frame is still seen; with ``hard_frames`` 0 the draws are exactly those of a
 run without it. The frames' losses are part of the checkpoint, so a resume stays exact. What
-it did as the shipped CNN's third stage (``models/detector_cnn.md``): half of each batch so
-drawn fitted its own training frames better (Pd 0.60 → 0.62, on targets of over 100 px below
-the horizon 0.88 → 0.94), and on 2000 validation frames of other terrain it found 20 targets
-of ≥ 10 px that the second stage missed, against 4 the other way (Pd 0.87 → 0.89), with false
-alarms 0.006 → 0.009 per frame.
+it does for the shipped CNN is measured in ``models/detector_cnn.md``.
 
 *Learning rate*: linear warm-up, then a cosine decay to 2% of the peak, AdamW.
 
