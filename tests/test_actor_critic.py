@@ -67,7 +67,7 @@ def test_a_saved_policy_acts_identically_after_loading(tmp_path):
     agent = small_agent()
     path = tmp_path / "policy.npz"
     agent.save(path)
-    loaded = load_policy(str(path))
+    loaded = load_policy(str(path), 10.0)
     obs = np.random.default_rng(2).uniform(-1, 1, (50, len(STATE_FEATURES)))
     np.testing.assert_array_equal(loaded.act(obs), agent.act(obs))
     np.testing.assert_array_equal(loaded.value(obs), agent.value(obs))

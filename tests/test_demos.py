@@ -10,10 +10,10 @@ from skydodge.control.demos import (
     PilotInfo,
     load_demo,
     load_demos,
-    record_demos,
     save_demo,
 )
 from skydodge.control.pilots import PilotConfig, ScriptedPilot
+from skydodge.control.record import record_demos
 from skydodge.envs.avoid import STATE_FEATURES
 from skydodge.sim.encounters import resolve_suite
 
@@ -24,7 +24,7 @@ SCRIPTED = PilotInfo(kind="scripted", name="careful-human")
 def recorded(tmp_path_factory):
     folder = tmp_path_factory.mktemp("demos")
     specs = resolve_suite("smoke").encounters[:3]
-    return folder, record_demos(ScriptedPilot(seed=3), SCRIPTED, specs, folder)
+    return folder, record_demos(ScriptedPilot(frame_rate_hz=10.0, seed=3), SCRIPTED, specs, folder)
 
 
 def test_recorded_demos_round_trip_through_their_files(recorded):
@@ -62,7 +62,7 @@ def looming_obstacles(u: list[float], drift_per_s: list[float], frames: int) -> 
 
 def test_the_scripted_pilot_reacts_late_and_turns_away_from_a_collision_course():
     config = PilotConfig(reaction_s=(0.5, 0.5), turn=(0.6, 0.6), bank=(1, 1), noise=0.0)
-    pilot = ScriptedPilot(config)
+    pilot = ScriptedPilot(config, frame_rate_hz=10.0)
     pilot.reset(2)
     # Steady bearing, growing: one right of centre, one left.
     headings = [pilot.act(obs)[:, 0] for obs in looming_obstacles([0.2, -0.2], [0, 0], 17)]
@@ -75,7 +75,7 @@ def test_the_scripted_pilot_reacts_late_and_turns_away_from_a_collision_course()
 
 def test_the_scripted_pilot_holds_course_for_a_drifting_bearing_and_turns_behind_a_slow_one():
     config = PilotConfig(reaction_s=(0, 0), turn=(0.6, 0.6), bank=(1, 1), noise=0.0)
-    pilot = ScriptedPilot(config)
+    pilot = ScriptedPilot(config, frame_rate_hz=10.0)
     pilot.reset(3)
     # Right of centre: drifting across the image (it will pass ahead), drifting outward (it
     # will pass behind), and drifting inward slowly (a near miss ahead).
@@ -157,6 +157,6 @@ def test_the_geometric_rule_lets_crossing_intruders_that_will_pass_go_by():
         manoeuvre_probability=0.0,
     )
     suite = generate_suite("crossing", 12, 5, crossings)
-    flown = evaluate(geometric_rule(), suite)
+    flown = evaluate(geometric_rule(10.0), suite)
     assert not flown.nmac.any()
     assert np.median(flown.min_horizontal_m) > 150.0

@@ -19,7 +19,7 @@ def observation(u=0.3, v=0.1, size=0.10, visible=True, looming=0.0) -> np.ndarra
 def judged(now, before, **config) -> bool:
     """The judgement of a window that holds ``before`` and, ever since, ``now``."""
     config = CollisionCourse(**config)
-    window = np.stack([now] * config.judge_frames + [before])
+    window = np.stack([now] * config.judge_frames(10.0) + [before])
     return bool(on_collision_course(window, config)[0])
 
 
@@ -68,7 +68,7 @@ def fly(policy, observations):
 def test_the_policy_flies_once_the_course_is_judged_and_to_the_end_of_the_episode():
     config = CollisionCourse(judge_s=0.3)  # 3 frames at 10 Hz
     inner = AlwaysTurn()
-    policy = EngagedPolicy(inner, config)
+    policy = EngagedPolicy(inner, 10.0, config)
     policy.reset(1)
     looming = [observation(size=0.1 + 0.01 * frame) for frame in range(5)]
     gone = [observation(u=1.0, size=0.0, visible=False)] * 3
@@ -82,14 +82,14 @@ def test_the_policy_flies_once_the_course_is_judged_and_to_the_end_of_the_episod
 
 
 def test_a_drifting_obstacle_never_engages_the_policy():
-    policy = EngagedPolicy(AlwaysTurn(), CollisionCourse(judge_s=0.3))
+    policy = EngagedPolicy(AlwaysTurn(), 10.0, CollisionCourse(judge_s=0.3))
     policy.reset(1)
     crossing = [observation(u=0.3 - 0.01 * frame, size=0.1 + 0.01 * frame) for frame in range(30)]
     assert fly(policy, crossing) == [[0.0, 0.0]] * 30  # 0.1/s across: it will pass
 
 
 def test_rows_are_judged_apart():
-    policy = EngagedPolicy(AlwaysTurn(), CollisionCourse(judge_s=0.1))
+    policy = EngagedPolicy(AlwaysTurn(), 10.0, CollisionCourse(judge_s=0.1))
     policy.reset(2)
     first = np.concatenate([observation(), observation(u=0.5)])
     second = np.concatenate([observation(size=0.2), observation(u=0.4, size=0.2)])

@@ -12,11 +12,11 @@ from skydodge.eval.runner import (
     EVAL_SEED,
     RunConfig,
     encounter_seeds,
-    fly,
     resolve_eval_suite,
     run_suite,
 )
 from skydodge.pipeline import AgentSpec, Sensed, VisionAgent
+from skydodge.rollout import fly
 from skydodge.sim.camera import PinholeCamera
 from skydodge.sim.encounters import CPA, OwnshipInit, spec_from_cpa
 from skydodge.sim.intruders import IntruderKind
@@ -106,11 +106,9 @@ def test_a_results_file_of_another_run_is_refused_by_name(suite, reference, tmp_
     assert run_suite(suite, GEOMETRIC, results=path, fresh=True).flown == 12
 
 
-def test_a_vision_runs_fingerprint_changes_with_its_size_calibration_and_tracker(
-    suite, tmp_path, monkeypatch
-):
-    from skydodge.perception import tracker
+def test_a_vision_runs_fingerprint_changes_with_its_size_calibration_and_tracker(suite, tmp_path):
     from skydodge.perception.saliency import default_weights
+    from skydodge.perception.tracker import TrackerConfig
 
     weights = tmp_path / "detector_cnn.onnx"
     weights.write_bytes(default_weights("cnn").read_bytes())
@@ -122,12 +120,13 @@ def test_a_vision_runs_fingerprint_changes_with_its_size_calibration_and_tracker
     calibration.write_text('{"fitted": 2}')
     refitted = runner.fingerprint(suite, vision)
     assert refitted != first
-    shipped = tracker.TrackerConfig
-    monkeypatch.setattr(tracker, "TrackerConfig", lambda: shipped(max_coast=3))
-    assert runner.fingerprint(suite, vision) not in (first, refitted)
-    assert runner.fingerprint(suite, GEOMETRIC) == geometric  # a state agent has no tracker
+    retuned = vision.model_copy(update={"tracker": TrackerConfig(max_coast=3)})
+    assert runner.fingerprint(suite, retuned) not in (first, refitted)
+    untracked = GEOMETRIC.model_copy(update={"tracker": TrackerConfig(max_coast=3)})
+    assert runner.fingerprint(suite, untracked) == geometric  # a state agent has no tracker
 
 
+@pytest.mark.slow
 def test_ray_and_a_process_pool_give_byte_identical_records(tmp_path):
     suite = resolve_eval_suite("mc:50:11")
     run = RunConfig(agent=AgentSpec(name="oracle"), chunk=25)
@@ -165,14 +164,18 @@ def test_vision_agents_get_frames_with_each_encounters_own_noise():
         spec_from_cpa(f"short-{i}", OwnshipInit(), IntruderKind.FIXED_WING, 30.0 + i, cpa, 1.0)
         for i in range(2)
     ]
-    config = EnvConfig()
+    config = EnvConfig(terminate_on_nmac=False)
     renderer = Renderer(PinholeCamera(config.camera), config.render, config.scenery_seed)
     seeds = [encounter_seeds(0, index) for index in range(2)]
 
     def frames_of(batch):
         observer = FrameRecorder()
         flight = fly(
-            VisionAgent(observer, Unequipped()), specs[:batch], seeds[:batch], config, renderer
+            VisionAgent(observer, Unequipped(), 10.0),
+            specs[:batch],
+            seeds[:batch],
+            config,
+            renderer,
         )
         assert {"detector", "tracker", "policy", "render"} <= flight.stage_s.keys()
         assert np.isnan(flight.first_detection).all()  # it reported nothing
@@ -200,11 +203,11 @@ def test_first_detection_is_a_track_on_the_obstacle_not_on_clutter():
     # Head-on: the obstacle sits at the image centre from the first frame.
     cpa = CPA(time_s=2.0, horizontal_miss_m=0.0, vertical_miss_m=0.0, relative_heading_deg=180)
     spec = spec_from_cpa("head-on", OwnshipInit(), IntruderKind.FIXED_WING, 30.0, cpa, 1.0)
-    config = EnvConfig()
+    config = EnvConfig(terminate_on_nmac=False)
     renderer = Renderer(PinholeCamera(config.camera), config.render, config.scenery_seed)
 
     def first_detection(uv):
-        agent = VisionAgent(FixedTrack(uv), Unequipped())
+        agent = VisionAgent(FixedTrack(uv), Unequipped(), 10.0)
         return fly(agent, [spec], [encounter_seeds(0, 0)], config, renderer).first_detection[0]
 
     assert first_detection((0.0, 0.0)) == 0.0  # on the obstacle at once
@@ -267,7 +270,7 @@ def test_the_vision_agent_flies_its_mission_until_its_track_is_on_a_collision_co
     frames, attitude = np.zeros((1, 240, 320, 3), np.uint8), np.zeros((1, 3))
 
     def actions(observer, count=15):
-        agent = VisionAgent(observer, AlwaysTurn())
+        agent = VisionAgent(observer, AlwaysTurn(), 10.0)
         agent.reset([0])
         return [agent.act(Sensed(attitude, frames=frames)).action[0, 0] for _ in range(count)]
 

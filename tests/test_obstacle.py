@@ -81,7 +81,7 @@ def test_bad_maps_are_flagged_and_the_tracking_loop_coasts_through_them(saliency
     extraction = extract(saliency, SHAPE)
     assert problem in extraction.problem and extraction.chosen is None
     config = TrackerConfig(confirm_hits=2, confirm_window=2, max_coast=3)
-    observer = TrackedObserver((SHAPE[1], SHAPE[0]), 0.6, 0.1, config)
+    observer = TrackedObserver((SHAPE[1], SHAPE[0]), 0.6, 0.1, config, hfov=np.radians(60.0))
     good = blob_map()
     good[50:52, 70:72] = 0.0
     for _ in range(3):

@@ -18,7 +18,7 @@ def sensed():
 
 @pytest.mark.parametrize("name", ["oracle", "geometric", "pilot", "none"])
 def test_state_agents_answer_every_encounter_and_time_their_policy(name, sensed):
-    agent = make_agent(AgentSpec(name=name))
+    agent = make_agent(AgentSpec(name=name), EnvConfig())
     assert not agent.needs_frames
     agent.reset([1, 2, 3, 4])
     decision = agent.act(sensed)
@@ -41,7 +41,7 @@ def test_results_name_a_shipped_file_by_its_place_in_the_checkout(tmp_path):
 
 
 def test_each_pilot_draws_from_its_own_encounters_seed(sensed):
-    agent = make_agent(AgentSpec(name="pilot"))
+    agent = make_agent(AgentSpec(name="pilot"), EnvConfig())
     rows = [sensed.state[[0]], sensed.state]
 
     def actions(seeds, state, frames=30):
@@ -59,7 +59,7 @@ def test_each_pilot_draws_from_its_own_encounters_seed(sensed):
 
 
 def test_agent_specs_are_checked_at_the_edge():
-    assert set(AGENTS) == {"vision", "oracle", "sb3", "geometric", "pilot", "none"}
+    assert set(AGENTS) == {"vision", "oracle", "sb3", "policy", "geometric", "pilot", "none"}
     with pytest.raises(ConfigError, match="sb3"):
         validate(AgentSpec, {"name": "sb3"}, "options")
     with pytest.raises(ConfigError, match="flies no policy"):

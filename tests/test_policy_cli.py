@@ -5,7 +5,6 @@ import pytest
 from typer.testing import CliRunner
 
 from skydodge.cli import app
-from skydodge.control import ControlError
 from skydodge.control.compare import steps_to_target, summarise
 
 runner = CliRunner()
@@ -17,20 +16,24 @@ def invoke(*args):
     return result
 
 
+def evaluate(out, agent, *policy):
+    """``skydodge eval`` on the smoke suite, in this process; its figures."""
+    invoke("eval", "--suite", "smoke", "--agent", agent, *policy, "--workers", 1, "--json", out)
+    return json.loads(out.read_text())
+
+
 def test_eval_writes_the_figures_as_json(tmp_path):
-    out = tmp_path / "eval.json"
-    invoke("policy", "eval", "--policy", "geometric", "--suite", "smoke", "--json", out)
-    figures = json.loads(out.read_text())
+    figures = evaluate(tmp_path / "geometric.json", "geometric")
     assert figures["encounters"] == 12
     assert {"success_rate", "nmac_rate", "miss_median_m", "risk_ratio"} <= figures.keys()
-    invoke("policy", "eval", "--policy", "unequipped", "--suite", "smoke", "--json", out)
-    assert json.loads(out.read_text())["nmac_rate"] == 1.0  # every smoke encounter collides
+    unequipped = evaluate(tmp_path / "none.json", "none")
+    assert unequipped["nmac_rate"] == 1.0  # every smoke encounter collides
 
 
-def test_eval_through_the_camera_says_the_tracker_is_not_there_yet():
-    result = runner.invoke(app, ["policy", "eval", "--policy", "geometric", "--obs", "vision"])
-    assert isinstance(result.exception, ControlError)
-    assert "tracker" in str(result.exception) and "not available" in str(result.exception)
+def test_policy_eval_is_gone_and_says_where_it_went():
+    result = runner.invoke(app, ["policy", "eval", "--policy", "geometric"])
+    assert result.exit_code != 0
+    assert "No such command" in result.output
 
 
 def test_record_train_resume_and_evaluate_from_the_command_line(tmp_path):
@@ -46,11 +49,13 @@ def test_record_train_resume_and_evaluate_from_the_command_line(tmp_path):
     resumed = (run / "evals.csv").read_text().splitlines()
     assert resumed[: len(evals)] == evals and len(resumed) > len(evals)
     assert int(resumed[-1].split(",")[0]) >= 1700
-    out = tmp_path / "eval.json"
-    invoke("policy", "eval", "--policy", run / "policy.npz", "--suite", "smoke", "--json", out)
-    assert json.loads(out.read_text())["encounters"] == 12
+    assert (
+        evaluate(tmp_path / "eval.json", "oracle", "--policy", run / "policy.npz")["encounters"]
+        == 12
+    )
 
 
+@pytest.mark.slow
 def test_sb3_baselines_train_on_the_same_env_and_load_back(tmp_path):
     config = tmp_path / "train.toml"
     config.write_text('eval_suite = "smoke"\neval_every = 1000\nnum_envs = 4\n')
@@ -60,9 +65,8 @@ def test_sb3_baselines_train_on_the_same_env_and_load_back(tmp_path):
             "policy", "train", "--algo", algo, "--steps", steps, "--out", run, "--config", config
         )
         assert (run / "policy.zip").exists() and (run / "evals.csv").exists()
-        out = tmp_path / f"{algo}.json"
-        invoke("policy", "eval", "--policy", run / "policy.zip", "--suite", "smoke", "--json", out)
-        assert json.loads(out.read_text())["encounters"] == 12
+        figures = evaluate(tmp_path / f"{algo}.json", "sb3", "--policy", run / "policy.zip")
+        assert figures["encounters"] == 12
 
 
 def test_steps_to_90_and_their_ratios():
@@ -87,14 +91,15 @@ def test_steps_to_90_and_their_ratios():
 @pytest.mark.parametrize("algos", [["rbf-ac+demos", "rbf-ac"]])
 def test_compare_plots_every_run(tmp_path, algos):
     from skydodge.control.compare import compare
-    from skydodge.control.demos import PilotInfo, record_demos
+    from skydodge.control.demos import PilotInfo
     from skydodge.control.pilots import ScriptedPilot
+    from skydodge.control.record import record_demos
     from skydodge.control.train import TrainConfig
     from skydodge.sim.encounters import resolve_suite
 
     demos = tmp_path / "demos"
     record_demos(
-        ScriptedPilot(),
+        ScriptedPilot(frame_rate_hz=10.0),
         PilotInfo(kind="scripted", name="t"),
         resolve_suite("smoke").encounters[:2],
         demos,

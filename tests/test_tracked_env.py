@@ -10,7 +10,7 @@ from skydodge.perception.saliency import make_method
 from skydodge.perception.tracked import TrackedObservationEnv, TrackedObserver
 from skydodge.perception.tracker import TrackerConfig
 
-WIDTH, HEIGHT, MAX_BANK = 80, 60, 0.6
+WIDTH, HEIGHT, MAX_BANK, HFOV = 80, 60, 0.6, np.radians(60.0)
 POLICY = Path(__file__).parents[1] / "models" / "rbf_ac_policy.npz"
 
 
@@ -22,7 +22,7 @@ def square(column: int, row: int, side: int = 4) -> np.ndarray:
 
 def test_the_observation_is_avoid_v0_s_features_from_the_track():
     config = TrackerConfig(confirm_hits=3, confirm_window=3)
-    observer = TrackedObserver((WIDTH, HEIGHT), MAX_BANK, 0.1, config)
+    observer = TrackedObserver((WIDTH, HEIGHT), MAX_BANK, 0.1, config, hfov=HFOV)
     first = observer.observe_maps([square(50, 20)], [0.3], [np.pi / 2])
     # Not confirmed yet: out of view, nothing seen so far (the centre), bank and heading known.
     np.testing.assert_allclose(first[0], [0, 0, 0, 0, 0, 0, 0, 0.5, 0.5], atol=1e-6)
@@ -35,7 +35,9 @@ def test_the_observation_is_avoid_v0_s_features_from_the_track():
 
 
 def test_a_target_leaving_the_image_gives_the_goal_state_at_the_margin():
-    observer = TrackedObserver((WIDTH, HEIGHT), MAX_BANK, 0.1, TrackerConfig(max_coast=20))
+    observer = TrackedObserver(
+        (WIDTH, HEIGHT), MAX_BANK, 0.1, TrackerConfig(max_coast=20), hfov=HFOV
+    )
     for column in range(40, 77, 3):  # moving right at 30 px/s
         observer.observe_maps([square(column, 28)], [0.0], [0.0])
     for _ in range(10):  # gone: the track coasts out of the image
@@ -47,7 +49,7 @@ def test_a_target_leaving_the_image_gives_the_goal_state_at_the_margin():
 @pytest.mark.parametrize(("jump", "reacquired"), [(11, True), (13, False)])
 def test_a_track_that_loses_a_jumped_target_re_acquires_it_within_its_radius(jump, reacquired):
     config = TrackerConfig(reacquire_sizes=3.0)  # 4×4 px: √O = 4, radius 12 px
-    observer = TrackedObserver((WIDTH, HEIGHT), MAX_BANK, 0.1, config)
+    observer = TrackedObserver((WIDTH, HEIGHT), MAX_BANK, 0.1, config, hfov=HFOV)
     for _ in range(5):
         observer.observe_maps([square(30, 28)], [0.0], [0.0])
     track_id = observer.tracker.track_id[0]
@@ -60,7 +62,7 @@ def test_a_track_that_loses_a_jumped_target_re_acquires_it_within_its_radius(jum
 
 
 def test_a_target_cut_by_the_margin_updates_only_the_coordinate_along_it():
-    observer = TrackedObserver((WIDTH, HEIGHT), MAX_BANK, 0.1, TrackerConfig())
+    observer = TrackedObserver((WIDTH, HEIGHT), MAX_BANK, 0.1, TrackerConfig(), hfov=HFOV)
     for _ in range(5):
         observer.observe_maps([square(72, 28, side=6)], [0.0], [0.0])
     before = observer.tracker.image_state()[0][0]
@@ -71,7 +73,7 @@ def test_a_target_cut_by_the_margin_updates_only_the_coordinate_along_it():
     assert observer.extractions[0].chosen.cut_u and observer.tracker.misses[0] == 0
     assert after[1] - before[1] > 0.5  # v followed the blob
     assert abs(after[0] - before[0]) < 1.0 and abs(after[2] - before[2]) < 0.05  # u, ln O held
-    fresh = TrackedObserver((WIDTH, HEIGHT), MAX_BANK, 0.1, TrackerConfig())
+    fresh = TrackedObserver((WIDTH, HEIGHT), MAX_BANK, 0.1, TrackerConfig(), hfov=HFOV)
     fresh.observe_maps([cut], [0.0], [0.0])
     assert not fresh.tracker.active[0]  # a cut blob starts no track
 
@@ -80,7 +82,7 @@ def test_the_wrapper_flies_avoid_vision_on_the_tracked_state_with_the_shipped_po
     env = TrackedObservationEnv(
         AvoidVisionEnv(EnvConfig(suite="smoke")), make_method("tophat"), TrackerConfig()
     )
-    policy = load_policy(str(POLICY))
+    policy = load_policy(str(POLICY), 10.0)
     policy.reset(1)
     observation, info = env.reset(seed=0, options={"index": 0})
     assert env.observation_space.shape == (9,) and "ttc_s" in info
@@ -129,7 +131,7 @@ def test_a_looming_target_takes_the_track_from_a_clutter_blob_that_held_it():
     """A fixed 4×4 clutter blob, brighter, holds the track from the first frame; a target on a
     collision course (τ = 3 s at its first frame, its side growing as 1/τ) appears elsewhere:
     the challenger tracks it, and takes over the obstacle's track, identity and all."""
-    observer = TrackedObserver((WIDTH, HEIGHT), MAX_BANK, 0.1)
+    observer = TrackedObserver((WIDTH, HEIGHT), MAX_BANK, 0.1, hfov=HFOV)
 
     def frame(t: float) -> np.ndarray:
         saliency = square(10, 40)
@@ -151,7 +153,7 @@ def test_a_looming_target_takes_the_track_from_a_clutter_blob_that_held_it():
 
 
 def test_without_a_faster_looming_rival_the_track_stays():
-    observer = TrackedObserver((WIDTH, HEIGHT), MAX_BANK, 0.1)
+    observer = TrackedObserver((WIDTH, HEIGHT), MAX_BANK, 0.1, hfov=HFOV)
     for _ in range(30):  # two fixed blobs: neither closes, the first track keeps the obstacle
         saliency = square(10, 40)
         saliency[20:24, 55:59] = 0.99

@@ -14,7 +14,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from skydodge.config import atomic_write_text, load_toml
+from skydodge.config import atomic_write_text
 from skydodge.control.cli import demos_app, policy_app
 from skydodge.errors import SkydodgeError
 from skydodge.eval.cli import eval_command
@@ -46,12 +46,6 @@ ConfigOption = Annotated[
 ]
 
 
-def env_config(path: Path | None):
-    from skydodge.envs.avoid import EnvConfig
-
-    return load_toml(EnvConfig, path) if path else EnvConfig()
-
-
 def print_summary(summary: dict, title: str) -> None:
     table = Table(title=title, show_header=False)
     for key, value in summary.items():
@@ -70,9 +64,10 @@ def demo(
     The vision agent sees only the camera (shipped CNN detector → Kalman tracker → shipped
     RBF actor–critic); the same encounter flown straight on is the reference.
     """
+    from skydodge.envs.avoid import load_env_config
     from skydodge.eval.demo import run_demo
 
-    summary = run_demo(out, seed, env_config(config))
+    summary = run_demo(out, seed, load_env_config(config))
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=2))
     table = Table(title=f"skydodge demo — {summary['encounter']} ({summary['intruder']})")
     for column in ("agent", "outcome", "min separation", "first track", "avoiding from"):
@@ -149,10 +144,11 @@ def sim_sight(
     A target that covers no pixel before the NMAC is out of reach of any detector: the bound
     the camera puts on the vision agent (``sim/sight.py``).
     """
+    from skydodge.envs.avoid import load_env_config
     from skydodge.eval.runner import resolve_eval_suite
     from skydodge.sim.sight import sight_lines, table
 
-    figures = sight_lines(resolve_eval_suite(suite), env_config(config).camera)
+    figures = sight_lines(resolve_eval_suite(suite), load_env_config(config).camera)
     header, rows = table(figures)
     title = f"what the camera sees before an NMAC, {suite} (median range · before it · lead)"
     shown = Table(title=title)
@@ -175,15 +171,16 @@ def sim_render(
     config: ConfigOption = None,
 ) -> None:
     """Render one encounter, flown unequipped, with the ground-truth overlay."""
+    from skydodge.envs.avoid import load_env_config
     from skydodge.eval.video import write_video
     from skydodge.sim.encounters import load_spec, resolve_suite
-    from skydodge.sim.replay import fly
+    from skydodge.viz.flight import draw_flight
 
     if (suite is None) == (spec is None):
         raise SkydodgeError("give exactly one of --suite or --spec")
     encounter = load_spec(spec) if spec else resolve_suite(suite)[index]
-    settings = env_config(config)
-    flight = fly(encounter, settings, seed=seed)
+    settings = load_env_config(config)
+    flight = draw_flight(encounter, settings, seed=seed)
     write_video(out, flight.frames, fps=settings.frame_rate_hz)
     print_summary(flight.summary(), encounter.name)
     console.print(f"wrote {out}")

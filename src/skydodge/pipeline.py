@@ -9,14 +9,18 @@ given each frame is a :class:`Sensed`, and what it is given depends on what it i
 * every other agent gets the true ``Avoid-v0`` observation (9 features) of each encounter.
 
 It answers with a :class:`Decision`: the actions, whether it sees an obstacle in this frame and,
-for an agent that sees through the camera, where (the runner checks that against the truth:
-a track on a patch of ground is not a detection of the obstacle). The agents:
+for an agent that sees through the camera, where (the rollout checks that against the truth:
+a track on a patch of ground is not a detection of the obstacle), and for an agent that waits
+for a collision course, whether its policy has taken over. The agents:
 
 =============  ===============================================================================
 ``vision``     camera frame → CNN detector → obstacle state → Kalman tracker → shipped policy
 ``oracle``     the true obstacle state → the shipped policy (``models/rbf_ac_policy.npz``):
                what the vision agent would fly with perfect perception
 ``sb3``        the true obstacle state → a trained Stable-Baselines3 policy (``.zip``)
+``policy``     the true obstacle state → any policy file (an RBF actor–critic ``.npz`` or an
+               SB3 ``.zip``) from the first frame, as it was trained: what a training run's
+               evaluations measure (``control/evaluate.py``)
 ``geometric``  the geometric rule on the true state (``control/baselines.py``)
 ``pilot``      the scripted careful pilot: reaction delay, shaking hands (``control/pilots.py``)
 ``none``       unequipped: straight on, sees nothing
@@ -26,7 +30,12 @@ a track on a patch of ground is not a detection of the obstacle). The agents:
 mission until the obstacle they observe is on a collision course, then hand over to the policy
 (``control/engage.py``): the policy knows how to avoid, the airman's rule of constant bearing
 and decreasing range tells when. ``sb3`` flies its policy from the first frame, as it was
-trained.
+trained, and so does ``policy``.
+
+An agent is built for the env it flies in (:func:`make_agent` takes the run's
+:class:`~skydodge.envs.avoid.EnvConfig`): the vision agent's tracker reads the frames with the
+renderer's camera, and the collision-course judgement and the scripted pilots count their
+windows and delays in the env's frames.
 
 Two rules keep an evaluation reproducible whatever machine or batch flies an encounter. An
 agent's randomness (the pilot's draws) comes from the seed that :meth:`Agent.reset` gives each
@@ -53,14 +62,16 @@ from pydantic import model_validator
 from skydodge.config import StrictModel
 from skydodge.control.baselines import Unequipped, geometric_rule, load_policy
 from skydodge.control.engage import EngagedPolicy
-from skydodge.control.pilots import PilotConfig, Policy, ScriptedPilot
+from skydodge.control.pilots import PilotConfig, ScriptedPilot
+from skydodge.control.policy import Policy
 from skydodge.envs.avoid import STATE_FEATURES, EnvConfig
 from skydodge.perception.saliency import SaliencyMethod, make_method
 from skydodge.perception.tracked import TrackedObserver
+from skydodge.perception.tracker import TrackerConfig
 from skydodge.shipped import POLICY, shipped
 
 VISIBLE = STATE_FEATURES.index("visible")
-AgentName = Literal["vision", "oracle", "sb3", "geometric", "pilot", "none"]
+AgentName = Literal["vision", "oracle", "sb3", "policy", "geometric", "pilot", "none"]
 AGENTS: tuple[str, ...] = get_args(AgentName)
 
 
@@ -82,6 +93,8 @@ class Decision:
     action: np.ndarray  # (N, 2) in [−1, 1]²
     detected: np.ndarray  # (N,) bool: the agent sees an obstacle in this frame
     uv: np.ndarray | None = None  # (N, 2) where, as (ū, v̄) of Avoid-v0; None: the true one
+    engaged: np.ndarray | None = None  # (N,) bool: its policy flies (control/engage.py);
+    # None: an agent that does not wait for a collision course
 
 
 class Agent(Protocol):
@@ -121,7 +134,8 @@ class StateAgent:
         action = np.asarray(self.policy.act(sensed.state), dtype=float)
         self._policy_s += time.perf_counter() - start
         detected = sensed.state[:, VISIBLE] > 0.5 if self.sees else np.zeros(len(action), bool)
-        return Decision(action, detected)
+        engaged = self.policy.engaged.copy() if isinstance(self.policy, EngagedPolicy) else None
+        return Decision(action, detected, engaged=engaged)
 
     def timings(self) -> dict[str, float]:
         return {"policy": self._policy_s}
@@ -149,12 +163,15 @@ class PilotAgent(StateAgent):
     encounter has a pilot of its own, seeded by the encounter.
     """
 
-    def __init__(self, config: PilotConfig | None = None) -> None:
+    def __init__(self, frame_rate_hz: float, config: PilotConfig | None = None) -> None:
         self.config = config or PilotConfig()
+        self.frame_rate_hz = frame_rate_hz
         super().__init__(PilotBatch([]))
 
     def reset(self, seeds: Sequence[int]) -> None:
-        self.policy = PilotBatch([ScriptedPilot(self.config, seed) for seed in seeds])
+        self.policy = PilotBatch(
+            [ScriptedPilot(self.config, frame_rate_hz=self.frame_rate_hz, seed=s) for s in seeds]
+        )
         super().reset(seeds)
 
 
@@ -185,15 +202,9 @@ class VisionAgent:
 
     needs_frames = True
 
-    def __init__(self, observer: Observer, policy: Policy) -> None:
+    def __init__(self, observer: Observer, policy: Policy, frame_rate_hz: float) -> None:
         self.observer = observer
-        self.engagement = EngagedPolicy(policy)
-        self.policy = StateAgent(self.engagement)
-
-    @property
-    def engaged(self) -> np.ndarray:
-        """(N,) bool: the policy flies (the tracked obstacle was judged on a collision course)."""
-        return self.engagement.engaged
+        self.policy = StateAgent(EngagedPolicy(policy, frame_rate_hz))
 
     def reset(self, seeds: Sequence[int]) -> None:
         self.observer.reset(seeds)
@@ -203,7 +214,9 @@ class VisionAgent:
         active = np.ones(len(sensed.frames), bool) if sensed.active is None else sensed.active
         estimate = self.observer.observe(sensed.frames, sensed.attitude, active)
         decision = self.policy.act(Sensed(sensed.attitude, state=estimate))
-        return Decision(decision.action, decision.detected, uv=estimate[:, :2])
+        return Decision(
+            decision.action, decision.detected, uv=estimate[:, :2], engaged=decision.engaged
+        )
 
     def timings(self) -> dict[str, float]:
         return self.observer.timings() | self.policy.timings()
@@ -211,23 +224,21 @@ class VisionAgent:
 
 class CameraObserver:
     """The vision agent's :class:`Observer`: the saliency detector, then the Kalman tracker
-    (``perception/tracked.py``) turning its maps and the attitude into the observation."""
+    (``perception/tracked.py``) turning its maps and the attitude into the observation, with
+    the geometry of the camera of ``env`` (which must be the renderer's)."""
 
-    def __init__(self, detector: SaliencyMethod, config: EnvConfig | None = None) -> None:
+    def __init__(self, detector: SaliencyMethod, env: EnvConfig, tracker: TrackerConfig) -> None:
         self.detector = detector
-        self.config = config or EnvConfig()
+        self.env, self.tracker = env, tracker
         self.tracked: TrackedObserver | None = None  # the tracks, after reset
         self.maps: list[np.ndarray | None] = []  # the last frame's saliency maps (None: skipped)
         self._seconds = {"detector": 0.0, "tracker": 0.0}
 
     def reset(self, seeds: Sequence[int]) -> None:
-        camera, config = self.config.camera, self.config
-        self.tracked = TrackedObserver(
-            (camera.width, camera.height),
-            config.airframe.max_bank,
-            config.dt,
+        self.tracked = TrackedObserver.for_env(
+            self.env,
+            self.tracker,
             num=len(seeds),
-            hfov=camera.hfov,
             size_calibration=self.detector.size_calibration,
         )
         self._seconds = {"detector": 0.0, "tracker": 0.0}
@@ -264,6 +275,12 @@ class AgentSpec(StrictModel):
     def _policy_fits(self) -> AgentSpec:
         if self.name == "sb3" and (self.policy is None or Path(self.policy).suffix != ".zip"):
             raise ValueError("agent 'sb3' needs policy = a Stable-Baselines3 .zip file")
+        if self.name == "policy" and (
+            self.policy is None or Path(self.policy).suffix not in (".npz", ".zip")
+        ):
+            raise ValueError(
+                "agent 'policy' needs policy = an RBF actor–critic .npz or an SB3 .zip"
+            )
         if self.detector is not None and self.name != "vision":
             raise ValueError(f"only agent 'vision' has a detector (got {self.detector!r})")
         if self.name in ("geometric", "pilot", "none") and self.policy is not None:
@@ -278,20 +295,28 @@ class AgentSpec(StrictModel):
         return shipped(POLICY) if self.name in ("vision", "oracle") else None
 
 
-def make_agent(spec: AgentSpec, threads: int = 0) -> Agent:
-    """Build the agent ``spec`` names (module docstring); ``threads`` > 0 caps the threads of
-    its networks (the detector's ONNX Runtime session, PyTorch for an SB3 policy), for a
-    worker that shares the machine with others."""
+def make_agent(
+    spec: AgentSpec,
+    env: EnvConfig,
+    tracker: TrackerConfig | None = None,
+    threads: int = 0,
+) -> Agent:
+    """Build the agent ``spec`` names (module docstring) for encounters flown in ``env``; the
+    vision agent tracks with ``tracker``'s settings (default: ``TrackerConfig()``).
+    ``threads`` > 0 caps the threads of its networks (the detector's ONNX Runtime session,
+    PyTorch for an SB3 policy), for a worker that shares the machine with others."""
+    rate = env.frame_rate_hz
     if spec.name == "none":
         return StateAgent(Unequipped(), sees=False)
     if spec.name == "geometric":
-        return StateAgent(geometric_rule())
+        return StateAgent(geometric_rule(rate))
     if spec.name == "pilot":
-        return PilotAgent()
-    policy = load_policy(str(spec.policy_path))
+        return PilotAgent(rate)
+    policy = load_policy(str(spec.policy_path), rate)
     if threads and "torch" in sys.modules:  # an SB3 policy (or a PyTorch detector) loaded it
         sys.modules["torch"].set_num_threads(threads)
     if spec.name == "vision":
         detector = make_method("cnn", spec.detector, threads=threads)
-        return VisionAgent(CameraObserver(detector), policy)
-    return StateAgent(EngagedPolicy(policy) if spec.name == "oracle" else policy)
+        observer = CameraObserver(detector, env, tracker or TrackerConfig())
+        return VisionAgent(observer, policy, rate)
+    return StateAgent(EngagedPolicy(policy, rate) if spec.name == "oracle" else policy)

@@ -24,8 +24,9 @@ import time
 from rich.progress import Progress
 
 from skydodge.envs.avoid import EnvConfig
-from skydodge.eval.runner import RunConfig, encounter_seeds, fly, resolve_eval_suite, run_suite
+from skydodge.eval.runner import RunConfig, encounter_seeds, resolve_eval_suite, run_suite
 from skydodge.pipeline import AgentSpec, make_agent
+from skydodge.rollout import fly
 from skydodge.shipped import display_path
 from skydodge.sim.camera import PinholeCamera
 from skydodge.sim.render import Renderer
@@ -33,7 +34,8 @@ from skydodge.sim.render import Renderer
 
 def control_loop(agent: AgentSpec, encounters: int, config: EnvConfig) -> dict:
     """Fly ``encounters`` one at a time, rendering every frame; the agent's stage timings."""
-    flyer = make_agent(agent)
+    config = config.model_copy(update={"terminate_on_nmac": False})  # as the runner flies
+    flyer = make_agent(agent, config)
     renderer = Renderer(PinholeCamera(config.camera), config.render, config.scenery_seed)
     suite = resolve_eval_suite(f"mc:{encounters}")
     stage_s: dict[str, float] = {}

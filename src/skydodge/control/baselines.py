@@ -21,7 +21,8 @@ import numpy as np
 
 from skydodge.control import ControlError
 from skydodge.control.actor_critic import RBFActorCritic
-from skydodge.control.pilots import PilotConfig, Policy, ScriptedPilot
+from skydodge.control.pilots import PilotConfig, ScriptedPilot
+from skydodge.control.policy import Policy
 
 # Held for 60 s: longer than any encounter, so the rule never turns back into the obstacle.
 GEOMETRIC_RULE = PilotConfig(
@@ -40,19 +41,21 @@ class Unequipped:
         return np.zeros((len(observation), 2))
 
 
-def geometric_rule() -> ScriptedPilot:
-    return ScriptedPilot(GEOMETRIC_RULE)
+def geometric_rule(frame_rate_hz: float) -> ScriptedPilot:
+    """The geometric rule (module docstring) at the env's frame rate."""
+    return ScriptedPilot(GEOMETRIC_RULE, frame_rate_hz=frame_rate_hz)
 
 
-def load_policy(name_or_path: str) -> Policy:
+def load_policy(name_or_path: str, frame_rate_hz: float) -> Policy:
     """``unequipped``, ``geometric``, ``pilot`` (the scripted human), an RBF actor–critic
-    ``.npz`` or an SB3 ``.zip`` (SAC or PPO, read from the file)."""
+    ``.npz`` or an SB3 ``.zip`` (SAC or PPO, read from the file), for an env flown at
+    ``frame_rate_hz`` (the named pilots count their delays and judgement in frames)."""
     if name_or_path == "unequipped":
         return Unequipped()
     if name_or_path == "geometric":
-        return geometric_rule()
+        return geometric_rule(frame_rate_hz)
     if name_or_path == "pilot":
-        return ScriptedPilot()
+        return ScriptedPilot(frame_rate_hz=frame_rate_hz)
     path = Path(name_or_path)
     if path.suffix == ".npz":
         return RBFActorCritic.load(path)

@@ -1,4 +1,5 @@
-"""``skydodge policy`` (train, eval, compare) and ``skydodge demos`` (record).
+"""``skydodge policy`` (train, compare) and ``skydodge demos`` (record). A policy is evaluated
+over a suite by ``skydodge eval`` (``eval/cli.py``).
 
 Heavy imports (the envs, SB3, matplotlib) happen inside the commands, so that ``skydodge --help``
 stays fast.
@@ -6,7 +7,6 @@ stays fast.
 
 from __future__ import annotations
 
-import json
 from enum import StrEnum
 from pathlib import Path
 from typing import Annotated
@@ -14,8 +14,6 @@ from typing import Annotated
 import typer
 from rich.console import Console
 from rich.table import Table
-
-from skydodge.config import atomic_write_text
 
 policy_app = typer.Typer(
     no_args_is_help=True, help="Train, evaluate and compare avoidance policies."
@@ -30,20 +28,8 @@ class Algo(StrEnum):
     PPO = "ppo"
 
 
-class Observation(StrEnum):
-    STATE = "state"
-    VISION = "vision"
-
-
 class Pilot(StrEnum):
     SCRIPTED = "scripted"
-
-
-def print_table(rows: dict, title: str) -> None:
-    table = Table(title=title, show_header=False)
-    for key, value in rows.items():
-        table.add_row(key, f"{value:.3f}" if isinstance(value, float) else str(value))
-    console.print(table)
 
 
 @policy_app.command("train")
@@ -78,42 +64,6 @@ def train_command(
     run = validate(TrainConfig, fields, "command-line options")
     policy = train(run, out, resume=resume, progress=True)
     console.print(f"wrote {policy} (logs: {out / 'episodes.csv'}, {out / 'evals.csv'})")
-
-
-@policy_app.command("eval")
-def eval_command(
-    policy: Annotated[
-        str, typer.Option(help="Policy file (.npz, .zip) or unequipped | geometric | pilot.")
-    ],
-    suite: Annotated[str, typer.Option(help="Shipped suite name or suite file.")] = "heldout",
-    obs: Annotated[Observation, typer.Option(help="What the policy observes.")] = Observation.STATE,
-    json_out: Annotated[Path | None, typer.Option("--json", help="Write the figures here.")] = None,
-) -> None:
-    """Fly a policy over every encounter of a suite; success, NMAC, miss distance, risk ratio."""
-    from skydodge.control import ControlError
-    from skydodge.control.baselines import load_policy
-    from skydodge.control.evaluate import evaluate
-    from skydodge.sim.encounters import resolve_suite
-
-    if obs is Observation.VISION:
-        raise ControlError(
-            "--obs vision needs the saliency detector and the Kalman tracker (perception/), "
-            "which are not available yet; evaluate with --obs state"
-        )
-    encounters = resolve_suite(suite)
-    summary = evaluate(load_policy(policy), encounters).summary()
-    unequipped = evaluate(load_policy("unequipped"), encounters).summary()["nmac_rate"]
-    # The detect-and-avoid field's figure: P(NMAC | equipped) / P(NMAC | unequipped).
-    summary["risk_ratio"] = summary["nmac_rate"] / unequipped if unequipped else None
-    print_table(
-        {key: value for key, value in summary.items() if not isinstance(value, list | dict)},
-        f"{policy} on {suite}",
-    )
-    if json_out:
-        atomic_write_text(
-            json_out, json.dumps({"policy": policy, "suite": suite} | summary, indent=2)
-        )
-        console.print(f"wrote {json_out}")
 
 
 @policy_app.command("compare")
@@ -159,14 +109,15 @@ def record_command(
     seed: Annotated[int, typer.Option(help="Seed of the encounters and the pilot.")] = 11,
 ) -> None:
     """Record demonstrations: the scripted careful pilot flies colliding encounters."""
-    from skydodge.control.demos import PilotInfo, record_demos
+    from skydodge.control.demos import PilotInfo
     from skydodge.control.pilots import ScriptedPilot
+    from skydodge.control.record import record_demos
     from skydodge.control.train import training_env
     from skydodge.sim.encounters import generate_suite
 
     config = training_env()
     specs = generate_suite(f"demo{seed}", count, seed, config.generator).encounters
-    scripted = ScriptedPilot(seed=seed)
+    scripted = ScriptedPilot(frame_rate_hz=config.frame_rate_hz, seed=seed)
     info = PilotInfo(
         kind="scripted", name="careful-human", settings=scripted.config.model_dump(mode="json")
     )

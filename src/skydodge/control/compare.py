@@ -99,8 +99,9 @@ def compare(
             bar.advance(task)
     curves = {key: read_evals(run_folder(out, *key)) for key in runs}
     suite = resolve_suite(base.eval_suite)
+    rate = base.env.frame_rate_hz
     references = {
-        name: evaluate(load_policy(name), suite, base.env).summary()["success_rate"]
+        name: evaluate(load_policy(name, rate), suite, base.env).summary()["success_rate"]
         for name in REFERENCES
     }
     summary = summarise(curves, labels, seeds, steps, references)

@@ -19,9 +19,9 @@ array               shape, dtype    meaning
 
 Only the last step may be terminated or truncated, and a complete episode ends with one of them.
 
-:class:`DemoRecorder` is the API every pilot goes through — the scripted pilot here
-(:func:`record_demos`) and, later, a human at the cockpit: start it with the encounter and the
-first observation, call :meth:`DemoRecorder.step` after every env step, and :meth:`save`.
+:class:`DemoRecorder` is the API every pilot goes through — the scripted pilot (``record.py``,
+flown through the rollout) or a person at a cockpit: start it with the encounter and the first
+observation, call :meth:`DemoRecorder.step` after every env step, and :meth:`save`.
 """
 
 from __future__ import annotations
@@ -34,12 +34,10 @@ from typing import Literal
 
 import numpy as np
 from pydantic import Field, ValidationError
-from rich.progress import track
 
 from skydodge.config import StrictModel, atomic_write_bytes, describe_validation_error
 from skydodge.control import ControlError, npz_bytes, read_npz
-from skydodge.control.pilots import Policy
-from skydodge.envs.avoid import STATE_FEATURES, AvoidEnv, EnvConfig
+from skydodge.envs.avoid import STATE_FEATURES
 from skydodge.sim.encounters import EncounterSpec
 
 FORMAT, VERSION = "skydodge-demo", 1
@@ -202,31 +200,3 @@ def load_demos(folder: str | os.PathLike) -> list[Demo]:
     if not files:
         raise ControlError(f"no demo files (*.npz) in {folder}")
     return [load_demo(path) for path in files]
-
-
-def fly_demo(env: AvoidEnv, pilot: Policy, info: PilotInfo, spec: EncounterSpec) -> DemoRecorder:
-    """Fly one encounter with ``pilot`` through ``env``, recording every step."""
-    observation, _ = env.reset(options={"spec": spec})
-    pilot.reset(1)
-    recorder = DemoRecorder(info, spec, observation, env.config.frame_rate_hz)
-    while not recorder.done:
-        action = pilot.act(observation[None])[0]
-        observation, reward, terminated, truncated, step_info = env.step(action)
-        recorder.step(action, observation, reward, terminated, truncated, step_info)
-    return recorder
-
-
-def record_demos(
-    pilot: Policy,
-    info: PilotInfo,
-    specs: list[EncounterSpec],
-    out: str | os.PathLike,
-    config: EnvConfig | None = None,
-    progress: bool = False,
-) -> list[Demo]:
-    """Fly and save one demo per encounter as ``out/NAME.npz``."""
-    env = AvoidEnv(config)
-    demos = []
-    for spec in track(specs, description="recording demos", disable=not progress):
-        demos.append(fly_demo(env, pilot, info, spec).save(Path(out) / f"{spec.name}.npz"))
-    return demos

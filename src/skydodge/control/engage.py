@@ -32,16 +32,14 @@ scripted pilot, who judges by the steady bearing alone, has ``miss_ratio = 0``.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Literal
+from typing import Literal
 
 import numpy as np
 from pydantic import Field
 
 from skydodge.config import StrictModel
+from skydodge.control.policy import Policy
 from skydodge.envs.avoid import STATE_FEATURES
-
-if TYPE_CHECKING:
-    from skydodge.control.pilots import Policy
 
 AXES = {"u": STATE_FEATURES.index("u"), "v": STATE_FEATURES.index("v")}
 SIZE, LOOMING, VISIBLE = (STATE_FEATURES.index(name) for name in ("size", "looming", "visible"))
@@ -62,11 +60,10 @@ class CollisionCourse(StrictModel):
     axes: tuple[Literal["u", "v"], ...] = Field(
         ("u", "v"), min_length=1, description="bearing axes judged"
     )
-    frame_rate_hz: float = Field(10.0, gt=0)
 
-    @property
-    def judge_frames(self) -> int:
-        return max(1, round(self.judge_s * self.frame_rate_hz))
+    def judge_frames(self, frame_rate_hz: float) -> int:
+        """The frames the bearing is watched over, at the env's frame rate."""
+        return max(1, round(self.judge_s * frame_rate_hz))
 
 
 def on_collision_course(window: np.ndarray, config: CollisionCourse) -> np.ndarray:
@@ -88,17 +85,21 @@ def on_collision_course(window: np.ndarray, config: CollisionCourse) -> np.ndarr
 
 class EngagedPolicy:
     """Fly the mission (``a = 0``) until the obstacle is on a collision course, then let
-    ``policy`` fly for the rest of the episode (module docstring)."""
+    ``policy`` fly for the rest of the episode (module docstring). ``frame_rate_hz`` is the
+    env's: the judgement's window is counted in its frames."""
 
-    def __init__(self, policy: Policy, config: CollisionCourse | None = None) -> None:
+    def __init__(
+        self, policy: Policy, frame_rate_hz: float, config: CollisionCourse | None = None
+    ) -> None:
         self.policy = policy
         self.config = config or CollisionCourse()
+        self.judge_frames = self.config.judge_frames(frame_rate_hz)
         self.reset(1)
 
     def reset(self, num: int) -> None:
         self.policy.reset(num)
         # The last judge_frames + 1 observations, newest first; nothing in view before the start.
-        self.seen = np.zeros((self.config.judge_frames + 1, num, len(STATE_FEATURES)))
+        self.seen = np.zeros((self.judge_frames + 1, num, len(STATE_FEATURES)))
         self.engaged = np.zeros(num, bool)
 
     def act(self, observation: np.ndarray) -> np.ndarray:

@@ -1,10 +1,11 @@
-"""A policy flown over an encounter suite, every encounter at once, with the safety metrics.
+"""A policy flown over an encounter suite, every encounter at once: what a training run
+measures at each of its evaluations.
 
-All encounters of the suite start together in one batched :class:`~skydodge.envs.avoid.AvoidTask`
-and are flown until each has ended; an encounter's outcome is taken at the step it ended. The
-episode does not stop at an NMAC (``terminate_on_nmac=False``) so that the true miss distance is
-measured. *Success* is the goal (the obstacle has left the image at its margin and the range is
-opening) with no NMAC; the *miss distance* is the smallest 3-D separation over the encounter.
+The suite is flown in one batch of the rollout (``rollout.py``) with the policy on the true
+state, from the first frame as it was trained. The episode does not stop at an NMAC
+(``terminate_on_nmac=False``) so that the true miss distance is measured. *Success* is the
+goal (the obstacle has left the image at its margin and the range is opening) with no NMAC;
+the *miss distance* is the smallest 3-D separation over the encounter.
 """
 
 from __future__ import annotations
@@ -13,8 +14,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from skydodge.control.pilots import Policy
-from skydodge.envs.avoid import AvoidTask, EnvConfig
+from skydodge.control.policy import Policy
+from skydodge.envs.avoid import EnvConfig
+from skydodge.pipeline import StateAgent
+from skydodge.rollout import fly
 from skydodge.sim.encounters import EncounterSuite
 
 
@@ -55,30 +58,16 @@ class Evaluation:
 
 def evaluate(policy: Policy, suite: EncounterSuite, config: EnvConfig | None = None) -> Evaluation:
     """Fly ``policy`` over every encounter of ``suite`` (module docstring)."""
-    config = (config or EnvConfig()).model_copy(update={"terminate_on_nmac": False, "suite": None})
-    num = len(suite)
-    task = AvoidTask(config, num)
-    observation = task.reset(suite.encounters)
-    policy.reset(num)
-    done = np.zeros(num, bool)
-    goal, nmac, collision = np.zeros((3, num), bool)
-    separation, horizontal, returns = np.zeros((3, num))
-    while not done.all():
-        observation, reward, terminated, truncated, reached = task.step(policy.act(observation))
-        returns += np.where(done, 0.0, reward)
-        ended = (terminated | truncated) & ~done
-        goal[ended], nmac[ended] = reached[ended], task.world.nmac[ended]
-        collision[ended] = task.world.collision[ended]
-        separation[ended] = task.world.min_separation[ended]
-        horizontal[ended] = task.world.min_horizontal[ended]
-        done |= ended
+    config = (config or EnvConfig()).model_copy(update={"terminate_on_nmac": False})
+    seeds = [(0, 0)] * len(suite)  # a policy's own randomness, if any, is its own stream
+    flight = fly(StateAgent(policy), suite.encounters, seeds, config)
     return Evaluation(
         names=[spec.name for spec in suite.encounters],
         kinds=[spec.intruder.kind.value for spec in suite.encounters],
-        goal=goal,
-        nmac=nmac,
-        collision=collision,
-        min_separation_m=separation,
-        min_horizontal_m=horizontal,
-        episode_return=returns,
+        goal=flight.goal,
+        nmac=flight.nmac,
+        collision=flight.collision,
+        min_separation_m=flight.min_separation,
+        min_horizontal_m=flight.min_horizontal,
+        episode_return=flight.episode_return,
     )

@@ -43,7 +43,7 @@ from skydodge.control import ControlError
 from skydodge.control.actor_critic import ActorCriticConfig, RBFActorCritic
 from skydodge.control.demos import load_demos
 from skydodge.control.evaluate import evaluate
-from skydodge.control.pilots import Policy
+from skydodge.control.policy import Policy
 from skydodge.envs.avoid import EnvConfig
 from skydodge.envs.vector import AvoidVectorEnv
 from skydodge.sim.encounters import GeneratorConfig, resolve_suite

@@ -35,6 +35,7 @@ Termination
 
 from __future__ import annotations
 
+import os
 from typing import Any, Literal
 
 import gymnasium as gym
@@ -42,7 +43,7 @@ import numpy as np
 from gymnasium import spaces
 from pydantic import Field, model_validator
 
-from skydodge.config import StrictModel
+from skydodge.config import StrictModel, load_toml
 from skydodge.errors import EnvError
 from skydodge.geometry import wrap_angle
 from skydodge.sim.camera import CameraConfig, PinholeCamera
@@ -115,6 +116,12 @@ class EnvConfig(StrictModel):
                     f"about {envelope.cruise:g} for backend = 'jsbsim'"
                 )
         return self
+
+
+def load_env_config(path: str | os.PathLike | None) -> EnvConfig:
+    """The :class:`EnvConfig` of a TOML file (validated, errors naming the file and field);
+    the defaults without one."""
+    return load_toml(EnvConfig, path) if path else EnvConfig()
 
 
 def make_ownship(config: EnvConfig) -> OwnshipModel:
@@ -336,7 +343,7 @@ class AvoidEnv(gym.Env):
     def render(self):
         if self.render_mode != "rgb_array":
             return None
-        from skydodge.envs.overlay import draw_overlay
+        from skydodge.viz.overlay import draw_overlay
 
         image, truth = self.renderer.render(self.task.world.scenes()[0])
         return draw_overlay(image, truth, self.task.info(0), self._trajectory)
@@ -374,7 +381,7 @@ class AvoidVisionEnv(AvoidEnv):
     def render(self):
         if self.render_mode != "rgb_array" or self._frame is None:
             return None
-        from skydodge.envs.overlay import draw_overlay
+        from skydodge.viz.overlay import draw_overlay
 
         image, truth = self._frame
         return draw_overlay(image, truth, self.task.info(0), self._trajectory)

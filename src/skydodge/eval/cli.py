@@ -17,7 +17,6 @@ from rich.console import Console
 from rich.table import Table
 
 from skydodge.config import atomic_write_text
-from skydodge.shipped import display_path
 
 console = Console()
 
@@ -26,6 +25,7 @@ class AgentChoice(StrEnum):
     VISION = "vision"
     ORACLE = "oracle"
     SB3 = "sb3"
+    POLICY = "policy"
     GEOMETRIC = "geometric"
     PILOT = "pilot"
     NONE = "none"
@@ -53,7 +53,9 @@ def eval_command(
     ],
     policy: Annotated[
         str | None,
-        typer.Option(help="Policy file for vision, oracle (default: the shipped one) or sb3."),
+        typer.Option(
+            help="Policy file for vision, oracle (default: the shipped one), sb3 or policy."
+        ),
     ] = None,
     detector: Annotated[
         str | None,
@@ -76,6 +78,10 @@ def eval_command(
     config: Annotated[
         Path | None, typer.Option(help="TOML file with an [EnvConfig] (camera, airframe …).")
     ] = None,
+    tracker: Annotated[
+        Path | None,
+        typer.Option(help="TOML of the vision agent's tracker settings (TrackerConfig's fields)."),
+    ] = None,
     fresh: Annotated[
         bool, typer.Option(help="Start over instead of resuming the records beside --json.")
     ] = False,
@@ -86,23 +92,23 @@ def eval_command(
     The results are the same, bit for bit, whatever the backend and the number of workers.
     """
     from skydodge.config import load_toml, validate
-    from skydodge.envs.avoid import EnvConfig
-    from skydodge.eval.metrics import summarise
-    from skydodge.eval.runner import RunConfig, resolve_eval_suite, run_suite
+    from skydodge.envs.avoid import load_env_config
+    from skydodge.eval.runner import RunConfig, first_encounters, resolve_eval_suite, run_suite
+    from skydodge.eval.runner import summary as eval_summary
+    from skydodge.perception.tracker import TrackerConfig
 
-    env = load_toml(EnvConfig, config) if config else EnvConfig()
     run = validate(
         RunConfig,
         {
             "agent": {"name": agent.value, "policy": policy, "detector": detector},
-            "env": env,
+            "env": load_env_config(config),
+            "tracker": load_toml(TrackerConfig, tracker) if tracker else TrackerConfig(),
             "chunk": chunk,
         },
         "command-line options",
     )
-    encounters = resolve_eval_suite(suite)
-    if count is not None and count < len(encounters):
-        encounters = encounters.model_copy(update={"encounters": encounters.encounters[:count]})
+    encounters = first_encounters(resolve_eval_suite(suite), count)
+    if len(encounters) < len(resolve_eval_suite(suite)):
         suite = f"{suite} (first {count})"
     records = json_out.with_suffix(".jsonl")
     done = run_suite(
@@ -116,20 +122,11 @@ def eval_command(
     )
     for notice in done.notices:
         console.print(f"[yellow]note:[/] {notice}")
-    summary = {
-        "suite": suite,
-        "agent": agent.value,
-        "policy": display_path(run.agent.policy_path) if run.agent.policy_path else None,
-        "results": str(records),
-        **summarise(done.results),
-        "encounters_flown": done.flown,
-        "encounters_per_s": done.encounters_per_s,
-        "timing_ms_per_frame": done.timing_ms,
-    }
+    figures = eval_summary(done, suite, run, records)
     table = Table(title=f"{agent.value} on {suite}", show_header=False)
-    for key, value in summary.items():
+    for key, value in figures.items():
         if not isinstance(value, dict):
             table.add_row(key, f"{value:.4g}" if isinstance(value, float) else str(value))
     console.print(table)
-    atomic_write_text(json_out, json.dumps(summary, indent=2))
+    atomic_write_text(json_out, json.dumps(figures, indent=2))
     console.print(f"wrote {json_out} and {records}")

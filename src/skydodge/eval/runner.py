@@ -2,10 +2,10 @@
 
 How a suite is flown
     The suite is cut into *chunks* of ``chunk`` consecutive encounters (the last one shorter).
-    Each chunk is one task: its encounters are flown together, in one batched
-    :class:`~skydodge.envs.avoid.AvoidTask`, by the agent and then unequipped (the reference that
-    decides which encounters are colliding, ``metrics.py``). The episode does not stop at an
-    NMAC (``terminate_on_nmac=False``) so that the true miss distance is measured.
+    Each chunk is one task: its encounters are flown together, in one batch of the rollout
+    (``rollout.py``), by the agent and then unequipped (the reference that decides which
+    encounters are colliding, ``metrics.py``). The episode does not stop at an NMAC
+    (``terminate_on_nmac=False``) so that the true miss distance is measured.
 
 Why results are the same on every backend
     The chunk layout is part of the run's configuration; the backend and the number of workers
@@ -18,11 +18,11 @@ Why results are the same on every backend
     reproduces an encounter flown alone exactly.
 
 Vision agents
-    For an agent that ``needs_frames`` the runner renders every encounter's camera frame at
-    every step (``sim/render.py``, the env's render settings and scenery seed) and passes the
-    frames and the ownship attitude instead of the true state (and which encounters are still
-    flying: the others' frames are not run through the detector). Its *first detection* is the
-    first frame its track is on the obstacle (:func:`sees_the_obstacle`), not on clutter.
+    For an agent that ``needs_frames`` the runner gives the rollout a renderer (``sim/render.py``,
+    the env's camera, render settings and scenery seed), and builds the agent for the same env
+    and the run's tracker settings, so that the tracker reads the frames with the renderer's
+    geometry. Its *first detection* is the first frame its track is on the obstacle
+    (``rollout.sees_the_obstacle``), not on clutter.
 
 Results file (JSON lines)
     A header line (suite, agent and a fingerprint of everything that decides the results: the
@@ -53,18 +53,18 @@ from pydantic import Field, model_validator
 from rich.progress import Progress
 
 from skydodge.config import StrictModel, atomic_write_text, file_sha256
-from skydodge.envs.avoid import AvoidTask, EnvConfig
+from skydodge.envs.avoid import EnvConfig
 from skydodge.eval import EvalError
-from skydodge.eval.metrics import EncounterResult
-from skydodge.geometry import wrap_angle
+from skydodge.eval.metrics import EncounterResult, summarise
 from skydodge.parallel import spawn_pool, threads_per_worker
-from skydodge.pipeline import Agent, AgentSpec, Decision, Sensed, make_agent
+from skydodge.perception.tracker import TrackerConfig
+from skydodge.pipeline import Agent, AgentSpec, make_agent
+from skydodge.rollout import fly
+from skydodge.shipped import display_path
 from skydodge.sim.camera import PinholeCamera
 from skydodge.sim.encounters import EncounterSpec, EncounterSuite, generate_suite, resolve_suite
 
 EVAL_SEED = 9001  # reserved for the evaluation Monte Carlo suites (data/suites/README.md)
-MANOEUVRE_DEG = 5.0  # a heading command this far off the mission heading is a manoeuvre
-DETECTION_TOLERANCE_PX = 10.0  # how far a track may sit from the obstacle and still be on it
 FORMAT = 1
 Backend = Literal["local", "ray"]
 
@@ -75,7 +75,15 @@ class RunConfig(StrictModel):
 
     agent: AgentSpec
     env: EnvConfig = Field(default_factory=EnvConfig)
+    tracker: TrackerConfig = Field(
+        default_factory=TrackerConfig, description="the vision agent's tracker settings"
+    )
     chunk: int = Field(100, ge=1, description="encounters flown together in one batch")
+
+    @property
+    def flown_env(self) -> EnvConfig:
+        """The env the encounters fly in: the episode goes on past an NMAC (module docstring)."""
+        return self.env.model_copy(update={"terminate_on_nmac": False})
 
     @model_validator(mode="after")
     def _jsbsim_flies_alone(self) -> RunConfig:
@@ -115,6 +123,14 @@ def resolve_eval_suite(name: str) -> EncounterSuite:
     return generate_suite("mc", count, seed)
 
 
+def first_encounters(suite: EncounterSuite, count: int | None) -> EncounterSuite:
+    """The suite's first ``count`` encounters (all of them for None); each flies exactly as in
+    the whole suite, since its seeds come from its index (:func:`encounter_seeds`)."""
+    if count is None or count >= len(suite):
+        return suite
+    return suite.model_copy(update={"encounters": suite.encounters[:count]})
+
+
 def encounter_seeds(suite_seed: int, index: int) -> tuple[int, int]:
     """The agent's seed and the camera noise's seed of encounter ``index``."""
     agent, sensor = np.random.SeedSequence([suite_seed, index]).generate_state(2, np.uint64)
@@ -122,125 +138,6 @@ def encounter_seeds(suite_seed: int, index: int) -> tuple[int, int]:
 
 
 # ------------------------------------------------------------------------------------ flying
-@dataclass
-class Flight:
-    """Per-encounter arrays of one batch's flight, and its time in each stage (s)."""
-
-    outcome: list[str]
-    nmac: np.ndarray
-    collision: np.ndarray
-    min_horizontal: np.ndarray
-    min_vertical: np.ndarray
-    min_separation: np.ndarray
-    first_detection: np.ndarray  # NaN: never
-    first_detection_range: np.ndarray
-    manoeuvre_onset: np.ndarray
-    path_deviation: np.ndarray
-    duration: np.ndarray
-    stage_s: dict[str, float]
-    encounter_frames: int  # frames the agent answered, summed over the encounters
-
-
-def fly(
-    agent: Agent,
-    specs: list[EncounterSpec],
-    seeds: list[tuple[int, int]],
-    config: EnvConfig,
-    renderer=None,
-) -> Flight:
-    """Fly ``specs`` together with ``agent`` until each has ended (the goal or its scheduled
-    end); renders camera frames when ``renderer`` is given (needed if the agent needs them)."""
-    if agent.needs_frames and renderer is None:
-        raise EvalError("this agent needs camera frames: give fly() a renderer")
-    config = config.model_copy(update={"terminate_on_nmac": False, "suite": None})
-    num = len(specs)
-    task = AvoidTask(config, num)
-    observation = task.reset(specs)
-    world = task.world
-    agent.reset([agent_seed for agent_seed, _ in seeds])
-    sensors = [np.random.default_rng(sensor_seed) for _, sensor_seed in seeds]
-    start = world.ownship.state.position[:, :2].copy()
-    across = np.column_stack([-np.sin(world.mission_heading), np.cos(world.mission_heading)])
-    frames = None
-    if renderer is not None:
-        frames = np.zeros((num, config.camera.height, config.camera.width, 3), np.uint8)
-    done, goal = np.zeros((2, num), bool)
-    first_detection, first_range, onset = np.full((3, num), np.nan)
-    deviation, duration = np.zeros((2, num))
-    ends = {name: np.zeros(num) for name in ("horizontal", "vertical", "separation")}
-    nmac, collision = np.zeros((2, num), bool)
-    render_s, steps = 0.0, 0
-    while not done.all():
-        if frames is not None:
-            began = time.perf_counter()
-            scenes = world.scenes()
-            for row in np.flatnonzero(~done):
-                renderer.reseed(sensors[row])  # this encounter's own noise stream, continued
-                frames[row] = renderer.render(scenes[row])[0]
-            render_s += time.perf_counter() - began
-        own = world.ownship.state
-        attitude = np.column_stack(
-            [own.roll, own.pitch, wrap_angle(own.yaw - world.mission_heading)]
-        )
-        sensed = (
-            Sensed(attitude, frames=frames, active=~done)
-            if agent.needs_frames
-            else Sensed(attitude, state=observation)
-        )
-        decision = agent.act(sensed)
-        seen = (
-            sees_the_obstacle(decision, world.obstacle, config) & ~done & np.isnan(first_detection)
-        )
-        first_detection[seen], first_range[seen] = world.time[seen], world.obstacle.range_m[seen]
-        offset_deg = np.abs(np.clip(decision.action[:, 0], -1, 1)) * config.max_heading_change_deg
-        turning = (offset_deg >= MANOEUVRE_DEG) & ~done & np.isnan(onset)
-        onset[turning] = world.time[turning]
-
-        observation, _, terminated, truncated, reached = task.step(decision.action)
-        steps += 1
-        position = world.ownship.state.position[:, :2]
-        cross_track = np.abs(np.einsum("nd,nd->n", position - start, across))
-        deviation = np.where(done, deviation, np.maximum(deviation, cross_track))
-        ended = (terminated | truncated) & ~done
-        goal[ended], duration[ended] = reached[ended], world.time[ended]
-        nmac[ended], collision[ended] = world.nmac[ended], world.collision[ended]
-        ends["horizontal"][ended] = world.min_horizontal[ended]
-        ends["vertical"][ended] = world.min_vertical[ended]
-        ends["separation"][ended] = world.min_separation[ended]
-        done |= ended
-    outcome = np.where(
-        collision, "collision", np.where(nmac, "nmac", np.where(goal, "goal", "clear"))
-    )
-    return Flight(
-        outcome=outcome.tolist(),
-        nmac=nmac | collision,
-        collision=collision,
-        min_horizontal=ends["horizontal"],
-        min_vertical=ends["vertical"],
-        min_separation=ends["separation"],
-        first_detection=first_detection,
-        first_detection_range=first_range,
-        manoeuvre_onset=onset,
-        path_deviation=deviation,
-        duration=duration,
-        stage_s=agent.timings() | ({"render": render_s} if frames is not None else {}),
-        encounter_frames=steps * num,
-    )
-
-
-def sees_the_obstacle(decision: Decision, obstacle, config: EnvConfig) -> np.ndarray:
-    """Does each agent see *the obstacle* in this frame (N,)? A state agent sees the truth, so
-    its detection is one. A vision agent's track may be on a patch of ground: it counts only
-    with the obstacle in view and the track's centre within ``DETECTION_TOLERANCE_PX`` plus the
-    obstacle's radius (of a disc of its pixel count) of the obstacle's true centre."""
-    if decision.uv is None:
-        return decision.detected
-    half = np.array([config.camera.width, config.camera.height]) / 2
-    miss_px = np.linalg.norm(decision.uv * half - np.column_stack([obstacle.u, obstacle.v]), axis=1)
-    radius = np.sqrt(obstacle.pixels / np.pi)
-    return decision.detected & obstacle.visible & (miss_px <= DETECTION_TOLERANCE_PX + radius)
-
-
 def optional(value: float) -> float | None:
     return None if np.isnan(value) else float(value)
 
@@ -254,7 +151,7 @@ def agent_and_renderer(run: RunConfig, threads: int = 0) -> tuple[Agent, object]
     ``threads`` > 0 caps the agent's network threads (:func:`make_agent`)."""
     key = run.model_dump_json()
     if key not in _built:
-        agent, renderer = make_agent(run.agent, threads), None
+        agent, renderer = make_agent(run.agent, run.env, run.tracker, threads), None
         if agent.needs_frames:
             from skydodge.sim.render import Renderer
 
@@ -276,10 +173,11 @@ def fly_chunk(
     ``threads``: the worker's share of the machine's cores (0: all of them)."""
     agent, renderer = agent_and_renderer(run, threads)
     seeds = [encounter_seeds(suite_seed, index) for index in indices]
-    flight = fly(agent, specs, seeds, run.env, renderer)
+    flight = fly(agent, specs, seeds, run.flown_env, renderer)
     reference = flight
     if run.agent.name != "none":
-        reference = fly(make_agent(AgentSpec(name="none")), specs, seeds, run.env)
+        unequipped = make_agent(AgentSpec(name="none"), run.env)
+        reference = fly(unequipped, specs, seeds, run.flown_env)
     timing_ms = {
         stage: 1000.0 * seconds / flight.encounter_frames
         for stage, seconds in flight.stage_s.items()
@@ -316,29 +214,30 @@ def fingerprint(suite: EncounterSuite, run: RunConfig) -> str:
     content = {
         "format": FORMAT,
         "suite": suite.model_dump(mode="json"),
-        "run": run.model_dump(mode="json"),
+        "run": run.model_dump(mode="json", exclude={"tracker"}),  # with the sensing, below
         "policy_sha256": file_sha256(policy) if policy else None,
         "detector_sha256": None,  # kept for the state agents, whose fingerprints stay as they were
     }
     if run.agent.name == "vision":  # its detector's weights and size calibration, its tracker
-        content |= _sensing(run.agent)
+        content |= _sensing(run)
     return hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()
 
 
-def _sensing(agent: AgentSpec) -> dict:
+def _sensing(run: RunConfig) -> dict:
     """What decides the vision agent's sensing besides the env config: its detector's weights
     and their size calibration, by content (the shipped ones when none is named), and the
-    tracker's settings, so that a run resumed after any of them changed is refused."""
+    tracker's settings, so that a run resumed after any of them changed is refused. (The
+    tracker is fingerprinted here, not with the rest of the run, because only the vision
+    agent has one.)"""
     from skydodge.perception.saliency import default_weights
     from skydodge.perception.saliency.size import calibration_path
-    from skydodge.perception.tracker import TrackerConfig
 
-    weights = Path(agent.detector) if agent.detector else default_weights("cnn")
+    weights = Path(run.agent.detector) if run.agent.detector else default_weights("cnn")
     calibration = calibration_path(weights)
     return {
         "detector_sha256": file_sha256(weights),
         "size_calibration_sha256": file_sha256(calibration) if calibration.exists() else None,
-        "tracker": TrackerConfig().model_dump(mode="json"),
+        "tracker": run.tracker.model_dump(mode="json"),
     }
 
 
@@ -510,3 +409,20 @@ def run_suite(
         seconds=seconds,
         notices=notices,
     )
+
+
+def summary(done: Run, suite: str, run: RunConfig, results: Path | None) -> dict:
+    """The figures of an evaluation, as ``skydodge eval`` writes them (its ``--json``): which
+    suite (``suite``: as the user named it) and agent, where the records are, the safety
+    figures of ``eval/metrics.py``, and this session's speed and time per stage."""
+    policy = run.agent.policy_path
+    return {
+        "suite": suite,
+        "agent": run.agent.name,
+        "policy": display_path(policy) if policy else None,
+        "results": str(results) if results is not None else None,
+        **summarise(done.results),
+        "encounters_flown": done.flown,
+        "encounters_per_s": done.encounters_per_s,
+        "timing_ms_per_frame": done.timing_ms,
+    }

@@ -14,7 +14,6 @@ import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
-import numpy as np
 import typer
 from rich.console import Console
 
@@ -22,8 +21,6 @@ from skydodge.config import atomic_write_text
 
 if TYPE_CHECKING:
     from skydodge.perception.tracker import TrackerConfig
-
-CANDIDATE, CHOSEN, TRACK = (120, 255, 120), (0, 255, 255), (255, 255, 0)
 
 track_app = typer.Typer(no_args_is_help=True, help="Obstacle tracking: videos and evaluation.")
 console = Console()
@@ -72,27 +69,30 @@ def track_run(
 ) -> None:
     """Fly one encounter unequipped and write its video: saliency overlay, candidate blobs,
     chosen blob, track with its 2-σ ellipse, predicted path and τ."""
-    from skydodge.cli import env_config
+    from skydodge.envs.avoid import load_env_config
     from skydodge.eval.video import write_video
-    from skydodge.perception.track_eval import (
-        EncounterDetector,
-        SourceSpec,
-        fly_rendered,
-        make_observer,
-    )
+    from skydodge.perception.track_eval import EncounterDetector, SourceSpec, fly_unequipped
+    from skydodge.perception.tracked import TrackedObserver
     from skydodge.sim.encounters import resolve_suite
+    from skydodge.viz.tracking import draw_tracking
 
     spec = resolve_suite(suite)[index]
-    settings, tracking = env_config(config), tracker_config(tracker)
+    settings, tracking = load_env_config(config), tracker_config(tracker)
     detecting = EncounterDetector(SourceSpec(method, weights), settings, tracking, seed)
     source = detecting.saliency_source(index)
-    observer = make_observer(settings, tracking, detecting.size_calibration)
+    observer = TrackedObserver.for_env(
+        settings, tracking, size_calibration=detecting.size_calibration
+    )
     frames, path = [], []
-    for frame in fly_rendered(spec, settings, seed + index):
+
+    def draw(frame) -> None:
         saliency = source(frame.image, frame.truth)
-        observer.observe_maps([saliency], [frame.roll], [frame.heading_offset], [frame.pitch])
+        roll, pitch, heading_offset = frame.attitude
+        observer.observe_maps([saliency], [roll], [heading_offset], [pitch])
         path.append(frame.positions)
         frames.append(draw_tracking(frame, saliency, observer, path))
+
+    fly_unequipped(spec, settings, seed + index, detecting.renderer, draw)
     write_video(out, frames, fps=settings.frame_rate_hz)
     console.print(f"wrote {out}: {len(frames)} frames of {spec.name}")
 
@@ -118,13 +118,13 @@ def track_eval(
 ) -> None:
     """Track every encounter of a suite (flown unequipped) and write the tracking figures.
     They are the same whatever the number of workers."""
-    from skydodge.cli import env_config
+    from skydodge.envs.avoid import load_env_config
     from skydodge.perception.recording import Recording
     from skydodge.perception.track_eval import SourceSpec, evaluate_tracking
     from skydodge.sim.encounters import resolve_suite
 
     encounters = resolve_suite(suite)
-    settings = env_config(config)
+    settings = load_env_config(config)
     meta = {"suite": encounters.name, "method": method, "weights": weights and str(weights)}
     meta |= {"seed": seed, "env_config": settings.model_dump(mode="json")}
     recording = Recording(meta) if record else None
@@ -189,56 +189,3 @@ def print_tracking(results: dict, title: str) -> None:
 
 def _cell(value: float | int | None) -> str:
     return "-" if value is None else f"{value:.3f}" if isinstance(value, float) else str(value)
-
-
-def draw_tracking(frame, saliency: np.ndarray, observer, path: list) -> np.ndarray:
-    """The 2× overlay view (``envs/overlay.py``) of a frame (a ``track_eval.Frame``) with the
-    observer's (a ``TrackedObserver``) candidates, chosen blob and track drawn on it."""
-    import cv2
-
-    from skydodge.envs.overlay import draw_overlay
-    from skydodge.geometry import uv_to_pixel
-    from skydodge.perception.track_eval import HORIZON_S
-
-    scale = 2
-    saliency = np.clip(saliency, 0, 1)
-    heat = cv2.applyColorMap((saliency * 255).astype(np.uint8), cv2.COLORMAP_HOT)
-    weight = 0.7 * np.clip((saliency - 0.2) / 0.8, 0, 1)[..., None]  # faint response untinted
-    tinted = (frame.image * (1 - weight) + heat[..., ::-1] * weight).astype(np.uint8)
-    canvas = draw_overlay(tinted, frame.truth, frame.info, path, scale)
-    width, height = observer.width, observer.height
-
-    def at(uv) -> tuple[int, int]:
-        column, row = (uv_to_pixel(np.asarray(uv), width, height) + 0.5) * scale
-        return int(column), int(row)
-
-    extraction = observer.extractions[0]
-    for candidate in extraction.candidates:
-        cv2.circle(canvas, at((candidate.u, candidate.v)), 6, CANDIDATE, 1, cv2.LINE_AA)
-    if extraction.chosen is not None:
-        centre = at((extraction.chosen.u, extraction.chosen.v))
-        cv2.drawMarker(canvas, centre, CHOSEN, cv2.MARKER_SQUARE, 14, 1, cv2.LINE_AA)
-    tracker = observer.tracker
-    lines = [extraction.problem] if extraction.problem else []
-    if tracker.confirmed[0]:
-        mean, covariance = tracker.image_state()
-        x, covariance = mean[0], covariance[0, :2, :2]
-        values, vectors = np.linalg.eigh(covariance)
-        axes = tuple(int(2 * scale * np.sqrt(max(value, 0.0))) + 1 for value in values)
-        angle = float(np.degrees(np.arctan2(vectors[1, 0], vectors[0, 0])))
-        cv2.ellipse(canvas, at(x[:2]), axes, angle, 0, 360, TRACK, 1, cv2.LINE_AA)
-        points = np.array([at(x[:2])] + [at(uv) for uv in observer.trajectory(HORIZON_S)[0]])
-        cv2.polylines(canvas, [points.astype(np.int32)], False, TRACK, 1, cv2.LINE_AA)
-        ttc = tracker.time_to_collision()
-        state = "closing" if ttc.closing[0] else "receding" if ttc.receding[0] else "steady"
-        tau = f"{ttc.tau[0]:.1f} +- {ttc.tau_std[0]:.1f} s" if np.isfinite(ttc.tau[0]) else "-"
-        coast = f"   coasting {tracker.misses[0]}" if tracker.misses[0] else ""
-        lines.append(f"track {tracker.track_id[0]}  tau {tau}  {state}{coast}")
-        true_tau = f"{frame.ttc_true_s:.1f} s" if np.isfinite(frame.ttc_true_s) else "-"
-        lines.append(f"true tau {true_tau}")
-    else:
-        lines.append("no track")
-    for i, line in enumerate(lines):
-        y = canvas.shape[0] - 10 - 16 * (len(lines) - 1 - i)
-        cv2.putText(canvas, line, (6, y), cv2.FONT_HERSHEY_SIMPLEX, 0.42, TRACK, 1, cv2.LINE_AA)
-    return canvas

@@ -19,11 +19,9 @@ sees every frame, and one from which ``drop_fraction`` of the frames are taken a
     last raw detection, ``pred_rmse_ratio`` the first over the second (below 1: the filter
     beats holding).
 ``pred_err_median_px``, ``pred_err_p95_px``
-    the median and 95th percentile of the same errors. The RMSE is the issue's figure, but a
-    few frames carry most of its square: near the closest approach, a track whose τ is
-    underestimated predicts the target's path bending off the image (on the 100
-    ``validation`` encounters with the stage-3 CNN, the worst 10 of 2244 frames carry half of
-    it); the percentiles say how well the rest is predicted.
+    the median and 95th percentile of the same errors. A few frames carry most of the RMSE's
+    square: near the closest approach, a track whose τ is underestimated predicts the target's
+    path bending off the image; the percentiles say how well the rest is predicted.
 ``pred_rmse_drop30_px``
     ``pred_rmse_px`` of the observer that lost ``drop_fraction`` of its frames.
 ``ttc_rel_err_median``
@@ -42,18 +40,13 @@ sees every frame, and one from which ``drop_fraction`` of the frames are taken a
     track is young and its size is counted in a few whole pixels while it sweeps across the
     image fastest; an aircraft is seen from 500 m. The overall figures mix the two.
 
-Rendering and detecting is nearly all of the time, and each encounter's is its own (its frames
-are rendered, and the truth-noise source draws its noise, from the seed plus the encounter's
-index), so :func:`evaluate_tracking` detects encounters in ``workers`` processes and tracks and
-scores them in this one, in the suite's order: the figures are the same for any number of
-workers (tested with the truth-noise source; with the CNN, the ``tracking`` suite's figures
-from two processes, 17 minutes alone on the project's 2-core machine, were those of one
-process's earlier run, 28 minutes, not alone throughout). On two cores a second process gains
-little, because one process already uses both: a frame takes 6.4 ms to render and 10.9 ms to
-detect on ONNX Runtime's two threads, 6.8 and 18.8 ms with one thread each (two encounters of
-the ``tracking`` suite, timed in one process), so two workers can at best make a frame
-1.35× faster, all of it from the rendering; 6 encounters took 65 s against 80 s (1.22×). The
-processes pay off on a machine with more cores than a detector's session uses.
+Every encounter is flown unequipped through the rollout (``rollout.py``), which renders each
+frame and shows it to the detector. Rendering and detecting is nearly all of the time, and each
+encounter's is its own (its frames are rendered, and the truth-noise source draws its noise,
+from the seed plus the encounter's index), so :func:`evaluate_tracking` detects encounters in
+``workers`` processes and tracks and scores them in this one, in the suite's order: the figures
+are the same for any number of workers (tested). A second process pays off only on a machine
+with more cores than one detector's session uses.
 
 The tracker sees a frame only through its candidate blobs, so every flight's detections can be
 kept (``recording.py``) and tracked again under other settings by :func:`replay_tracking`, which
@@ -79,8 +72,7 @@ from pydantic import Field
 from rich.progress import track
 
 from skydodge.config import StrictModel, validate
-from skydodge.envs.avoid import AvoidTask, EnvConfig
-from skydodge.geometry import wrap_angle
+from skydodge.envs.avoid import EnvConfig
 from skydodge.parallel import spawn_pool, threads_per_worker
 from skydodge.perception.recording import Detection, Encounter, FrameTruth, Recording
 from skydodge.perception.saliency import SaliencyMethod, make_method
@@ -88,6 +80,9 @@ from skydodge.perception.saliency.metrics import GROW_PX, SIZE_BANDS, clear_of_m
 from skydodge.perception.saliency.size import SizeCalibration
 from skydodge.perception.tracked import FRAME_LOST, TrackedObserver
 from skydodge.perception.tracker import TrackerConfig
+from skydodge.pipeline import AgentSpec, make_agent
+from skydodge.rollout import Flight, Frame, FrameHook, fly
+from skydodge.sim.camera import PinholeCamera
 from skydodge.sim.encounters import EncounterSpec, EncounterSuite
 from skydodge.sim.render import GroundTruth, Renderer
 
@@ -144,94 +139,31 @@ def detector_source(detector: SaliencyMethod) -> SaliencySource:
     return lambda image, truth: detector.predict(image)
 
 
-@dataclass
-class Frame:
-    """One rendered frame of a flight and what the simulator knows about it."""
-
-    image: np.ndarray
-    truth: GroundTruth
-    info: dict
-    ttc_true_s: float  # range / −range rate when closing, else inf
-    roll: float
-    pitch: float
-    heading_offset: float
-    positions: tuple[np.ndarray, np.ndarray]  # ownship and intruder, NED (m), for the map
-
-
-def fly_rendered(
-    spec, config: EnvConfig, seed: int = 0, decide: Callable[[Frame], np.ndarray] | None = None
-) -> Iterator[Frame]:
-    """Fly ``spec`` to its end, rendering every frame (as ``AvoidVision-v0``): straight on,
-    or with the action ``decide(frame)`` returns for each frame (the demo's vision agent)."""
+def fly_unequipped(
+    spec: EncounterSpec, config: EnvConfig, seed: int, renderer: Renderer, on_frame: FrameHook
+) -> Flight:
+    """Fly ``spec`` straight on to its end (no NMAC stops it) through the rollout, rendering
+    every frame with the camera noise of ``seed``; ``on_frame`` sees each of them."""
     config = config.model_copy(update={"terminate_on_nmac": False})
-    task = AvoidTask(config)
-    renderer = Renderer(task.camera, config.render, config.scenery_seed)
-    renderer.reseed(seed)
-    task.reset([spec])
-    done = False
-    while True:
-        world = task.world
-        image, truth = renderer.render(world.scenes()[0])
-        rate = float(world.range_rate[0])
-        own = world.ownship.state
-        frame = Frame(
-            image,
-            truth,
-            task.info(0),
-            float(world.obstacle.range_m[0]) / -rate if rate < 0 else np.inf,
-            float(own.roll[0]),
-            float(own.pitch[0]),
-            float(wrap_angle(own.yaw[0] - world.mission_heading[0])),
-            (own.position[0].copy(), world.intruder_position[0].copy()),
-        )
-        action = np.zeros((1, 2)) if decide is None else np.reshape(decide(frame), (1, 2))
-        yield frame
-        if done:
-            return
-        *_, terminated, truncated, _ = task.step(action)
-        done = bool(terminated[0] or truncated[0])
-
-
-def make_observer(
-    config: EnvConfig, tracker: TrackerConfig, size_calibration: SizeCalibration | None = None
-) -> TrackedObserver:
-    """The observer of one flight, blob sizes through the detector's ``size_calibration``."""
-    camera = config.camera
-    return TrackedObserver(
-        (camera.width, camera.height),
-        config.airframe.max_bank,
-        config.dt,
-        tracker,
-        hfov=camera.hfov,
-        size_calibration=size_calibration,
-    )
+    unequipped = make_agent(AgentSpec(name="none"), config)
+    return fly(unequipped, [spec], [(0, seed)], config, renderer, on_frame)
 
 
 def frame_truth(frame: Frame) -> FrameTruth:
     """What a rendered frame is scored against (``recording.py``)."""
     truth = frame.truth
     box = truth.bbox
+    roll, pitch, heading_offset = (float(angle) for angle in frame.attitude)
     return FrameTruth(
         truth.pixels,
         box,
         truth.centre_uv.copy(),
         box is not None and clear_of_margin(box, truth.mask.shape),
         frame.ttc_true_s,
-        frame.roll,
-        frame.pitch,
-        frame.heading_offset,
+        roll,
+        pitch,
+        heading_offset,
     )
-
-
-def detect(
-    frames: Iterator[Frame],
-    source: SaliencySource,
-    observer: TrackedObserver,
-) -> Iterator[Detection]:
-    """Each frame's truth and the candidates of ``source``'s map, as ``observer`` finds them
-    (its size calibration)."""
-    for frame in frames:
-        yield frame_truth(frame), observer.candidates(source(frame.image, frame.truth))
 
 
 def on_target(uv: np.ndarray, bbox: tuple[int, int, int, int] | None, shape: tuple) -> bool:
@@ -303,7 +235,9 @@ class TrackingEvaluation:
 
     def observer(self) -> TrackedObserver:
         """A fresh observer of one flight, with this evaluation's settings."""
-        return make_observer(self.config, self.tracker, self.size_calibration)
+        return TrackedObserver.for_env(
+            self.config, self.tracker, size_calibration=self.size_calibration
+        )
 
     def add(self, detections: Iterable[Detection], drop_seed: int, kind: str) -> None:
         """Track one flight's detections (of an intruder of ``kind``) and record them: one
@@ -425,6 +359,7 @@ class EncounterDetector:
         self, source: SourceSpec, config: EnvConfig, tracker: TrackerConfig, seed: int
     ) -> None:
         self.source, self.config, self.tracker, self.seed = source, config, tracker, seed
+        self.renderer = Renderer(PinholeCamera(config.camera), config.render, config.scenery_seed)
         self.detector = None
         self.size_calibration = None  # what the detector's blob sizes mean (``saliency/size.py``)
         if source.method != TRUTH_NOISE:
@@ -438,9 +373,20 @@ class EncounterDetector:
         return detector_source(self.detector)
 
     def __call__(self, index: int, spec: EncounterSpec) -> list[Detection]:
-        observer = make_observer(self.config, self.tracker, self.size_calibration)
-        frames = fly_rendered(spec, self.config, self.seed + index)
-        return list(detect(frames, self.saliency_source(index), observer))
+        """Each frame's truth and the candidates of the source's map, as the observer finds
+        them (through the detector's size calibration)."""
+        observer = TrackedObserver.for_env(
+            self.config, self.tracker, size_calibration=self.size_calibration
+        )
+        source = self.saliency_source(index)
+        detections: list[Detection] = []
+
+        def detect(frame: Frame) -> None:
+            found = observer.candidates(source(frame.image, frame.truth))
+            detections.append((frame_truth(frame), found))
+
+        fly_unequipped(spec, self.config, self.seed + index, self.renderer, detect)
+        return detections
 
 
 _worker: EncounterDetector | None = None  # a pool process's own (:func:`_start_worker`)

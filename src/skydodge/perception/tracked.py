@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -44,10 +43,9 @@ import numpy as np
 from skydodge.envs.avoid import RATE_LIMIT, STATE_FEATURES, AvoidVisionEnv, EnvConfig
 from skydodge.geometry import body_to_world, focal_length_px, wrap_angle
 from skydodge.perception.obstacle import Candidate, Extraction, find_candidates, select
-from skydodge.perception.saliency import SaliencyMethod, make_method
+from skydodge.perception.saliency import SaliencyMethod
 from skydodge.perception.saliency.size import SizeCalibration
 from skydodge.perception.tracker import Tracker, TrackerConfig, camera_rotation, measurement
-from skydodge.sim.camera import CameraConfig
 
 FRAME_LOST = "frame lost"
 
@@ -55,8 +53,10 @@ FRAME_LOST = "frame lost"
 class TrackedObserver:
     """Saliency maps (or frames) and ownship attitude → ``Avoid-v0`` observations (module doc).
 
-    ``camera_size`` is ``(width, height)`` and ``hfov`` (rad) its horizontal field of view
-    (default: ``CameraConfig``'s); ``max_bank`` (rad) normalises the bank feature.
+    ``camera_size`` is ``(width, height)`` and ``hfov`` (rad) its horizontal field of view:
+    both must be the renderer's, or the tracker reads the frames with the wrong geometry
+    (:meth:`for_env` takes them from the env's config); ``max_bank`` (rad) normalises the
+    bank feature.
     After each call, :attr:`extractions` holds every encounter's candidates and chosen blob,
     and :attr:`tracker` the obstacle's tracks (their state, covariance, predictions and τ);
     :attr:`challenger` the tracks of the strongest other blobs (module docstring).
@@ -70,7 +70,8 @@ class TrackedObserver:
         config: TrackerConfig | None = None,
         detector: SaliencyMethod | None = None,
         num: int = 1,
-        hfov: float | None = None,
+        *,
+        hfov: float,
         size_calibration: SizeCalibration | None = None,
     ) -> None:
         """``size_calibration``: what the detector's blob sizes mean (``saliency/size.py``); by
@@ -81,7 +82,7 @@ class TrackedObserver:
         if size_calibration is None and detector is not None:
             size_calibration = detector.size_calibration
         self.size_calibration = size_calibration
-        focal_px = focal_length_px(self.width, CameraConfig().hfov if hfov is None else hfov)
+        focal_px = focal_length_px(self.width, hfov)
         ids = itertools.count()
         self.tracker = Tracker(config or TrackerConfig(), dt, num, focal_px, ids)
         self.challenger = Tracker(self.tracker.config, dt, num, focal_px, ids)
@@ -90,6 +91,30 @@ class TrackedObserver:
         self._log_image_size = np.log1p(self.width * self.height)
         self.extractions: list[Extraction] = []
         self.reset()
+
+    @classmethod
+    def for_env(
+        cls,
+        env: EnvConfig,
+        tracker: TrackerConfig,
+        num: int = 1,
+        detector: SaliencyMethod | None = None,
+        size_calibration: SizeCalibration | None = None,
+    ) -> TrackedObserver:
+        """The observer of ``num`` encounters flown in ``env``: its camera's size and field of
+        view, its frame interval and its airframe's bank limit. Every caller builds its
+        observer here, so that the tracker's geometry is always the renderer's."""
+        camera = env.camera
+        return cls(
+            (camera.width, camera.height),
+            env.airframe.max_bank,
+            env.dt,
+            tracker,
+            detector,
+            num,
+            hfov=camera.hfov,
+            size_calibration=size_calibration,
+        )
 
     def reset(self, rows: np.ndarray | slice = slice(None)) -> None:
         """New encounters at ``rows``: no track, nothing seen yet (the obstacle at the centre)."""
@@ -243,14 +268,8 @@ class TrackedObservationEnv(gym.Wrapper):
         vision = env.unwrapped
         if not isinstance(vision, AvoidVisionEnv):
             raise TypeError(f"TrackedObservationEnv wraps AvoidVision-v0, got {type(vision)}")
-        camera = vision.config.camera
-        self.observer = TrackedObserver(
-            (camera.width, camera.height),
-            vision.config.airframe.max_bank,
-            vision.config.dt,
-            config,
-            detector,
-            hfov=camera.hfov,
+        self.observer = TrackedObserver.for_env(
+            vision.config, config or TrackerConfig(), detector=detector
         )
         self.observation_space = vision.task.observation_space
 
@@ -277,15 +296,3 @@ class TrackedObservationEnv(gym.Wrapper):
             "ttc_closing": bool(ttc.closing[0]),
         }
         return observation, info
-
-
-def make_tracked_env(
-    config: EnvConfig | None = None,
-    method: str = "cnn",
-    weights: Path | None = None,
-    tracker: TrackerConfig | None = None,
-    render_mode: str | None = None,
-) -> TrackedObservationEnv:
-    """``AvoidVision-v0`` with the detector ``method`` (``make_method``) and the tracker."""
-    env = AvoidVisionEnv(config, render_mode)
-    return TrackedObservationEnv(env, make_method(method, weights), tracker)

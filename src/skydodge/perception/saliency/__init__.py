@@ -1,48 +1,23 @@
 """Salient-object detection: the detector interface and the detectors by name.
 
-Every detector, classical or learned, is a :class:`SaliencyMethod`: RGB frames in, saliency
-maps of the same size out (float32 in [0, 1], high where the obstacle is). The evaluation, the
-``predict`` command and later the vision agent only ever see this interface, so a new detector
-plugs in by subclassing it and adding its name to :func:`make_method`.
+Every detector, classical or learned, is a :class:`SaliencyMethod` (``method.py``): RGB frames
+in, saliency maps of the same size out (float32 in [0, 1], high where the obstacle is). The
+evaluation, the ``predict`` command and the vision agent only ever see this interface, so a new
+detector plugs in by subclassing it and adding its name to :func:`make_method`.
 """
 
 from __future__ import annotations
 
-from abc import ABC, abstractmethod
-from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
-
-import numpy as np
 
 from skydodge.perception import PerceptionError
+from skydodge.perception.saliency.method import SaliencyMethod
 
-if TYPE_CHECKING:
-    from skydodge.perception.saliency.size import SizeCalibration
+__all__ = ["CLASSICAL", "LEARNED", "METHODS", "SaliencyMethod", "default_weights", "make_method"]
 
 CLASSICAL = ("sr", "fg", "ft", "tophat")
 LEARNED = ("cnn", "u2netp")
 METHODS = LEARNED + CLASSICAL
-
-
-class SaliencyMethod(ABC):
-    """A salient-object detector.
-
-    ``predict`` takes one RGB image (H, W, 3) uint8 and returns its saliency map (H, W) float32
-    in [0, 1]. ``predict_batch`` does the same for several images (of any sizes); it loops by
-    default, and a detector that gains from batching (a CNN on a GPU) overrides it.
-    """
-
-    name: str
-    # What its blob sizes mean (``size.py``); None: a blob's pixel count is the target's.
-    size_calibration: SizeCalibration | None = None
-
-    @abstractmethod
-    def predict(self, image: np.ndarray) -> np.ndarray:
-        """Saliency map (H, W) float32 in [0, 1] of an RGB image (H, W, 3) uint8."""
-
-    def predict_batch(self, images: Sequence[np.ndarray]) -> list[np.ndarray]:
-        return [self.predict(image) for image in images]
 
 
 def make_method(

@@ -24,8 +24,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from skydodge.perception.saliency import SaliencyMethod
 from skydodge.perception.saliency.data import as_rgb
+from skydodge.perception.saliency.method import SaliencyMethod
 
 TOPHAT_FULL_SCALE = 24.0  # grey levels of top-hat contrast that count as certain (map = 1)
 TOPHAT_ELEMENT_FRACTION = 1 / 16  # structuring element, as a fraction of the shorter image side

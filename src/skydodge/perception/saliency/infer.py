@@ -24,8 +24,8 @@ import numpy as np
 
 from skydodge.config import atomic_write_bytes, file_sha256
 from skydodge.perception import PerceptionError
-from skydodge.perception.saliency import SaliencyMethod
 from skydodge.perception.saliency.data import as_rgb
+from skydodge.perception.saliency.method import SaliencyMethod
 
 if TYPE_CHECKING:
     import torch

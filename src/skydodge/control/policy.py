@@ -1,0 +1,22 @@
+"""The one interface every control policy in skydodge flies behind.
+
+Every policy is batched: :meth:`Policy.reset` starts ``num`` episodes and :meth:`Policy.act`
+maps their observations ``(num, 9)`` (the ``Avoid-v0`` state observation,
+``envs.avoid.STATE_FEATURES``) to actions ``(num, 2)`` in ``[−1, 1]²``. Pilots and the
+collision-course judgement keep per-episode memory (what they have seen, what they decided);
+learned policies are memoryless and ignore ``reset``.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+
+
+class Policy(Protocol):
+    """Anything that maps a batch of state observations to actions (module docstring)."""
+
+    def reset(self, num: int) -> None: ...
+
+    def act(self, observation: np.ndarray) -> np.ndarray: ...

@@ -1,0 +1,297 @@
+"""One rollout: N encounters flown together by any agent, and every outcome measured here.
+
+Everything in skydodge that flies an encounter flies it through :func:`fly` — the Monte Carlo
+evaluation (``eval/runner.py``), the training runs' evaluations (``control/evaluate.py``), the
+tracking evaluation (``perception/track_eval.py``), recorded demonstrations
+(``control/demos.py``), the demo and ``sim render`` — so that an outcome means the same thing
+wherever it is reported.
+
+How a batch is flown
+    The encounters start together in one batched :class:`~skydodge.envs.avoid.AvoidTask`. At
+    every frame the agent (``pipeline.py``) is given what it may sense — the camera frames and
+    the attitude for an agent that ``needs_frames``, the true ``Avoid-v0`` observation for the
+    others — and its actions are flown. An encounter ends at its goal, at its scheduled end, or
+    (when ``config.terminate_on_nmac``) at an NMAC; its outcome is taken at the step it ended,
+    and the others fly on. Rows never mix: row ``i``'s flight depends only on row ``i``.
+
+Randomness
+    Each encounter brings two seeds (:data:`Seeds`): the agent's (``Agent.reset``: the scripted
+    pilot's draws) and the camera noise's (the renderer's per-frame stream, continued frame by
+    frame for that encounter alone), so an encounter flies the same in any batch.
+
+The outcomes (:class:`Flight`, arrays over the encounters)
+    ``outcome`` (``collision``, ``nmac``, ``goal`` or ``clear``), ``nmac`` (collisions count as
+    NMACs), ``collision``, the minimum horizontal, vertical and 3-D separations (continuous
+    time, ``sim/world.py``), ``goal``, the episode's return, its duration, the first frame at
+    which the agent sees *the obstacle* (:func:`sees_the_obstacle`: a vision agent's track on a
+    patch of ground is not a detection) and the range then, the first frame its policy was
+    engaged (``control/engage.py``) and the range then, the onset of its first manoeuvre (a
+    heading command :data:`MANOEUVRE_DEG` or more off the mission) and the largest
+    cross-track deviation from the mission line.
+
+The per-frame hook
+    ``on_frame`` sees each encounter's every frame as a :class:`Frame`: what the simulator knows
+    (the true observation, the info dict, the rendered image and its exact ground truth when a
+    renderer is given), what the agent answered, and the reward and ending of the step that led
+    to it. It also sees the frame in which each encounter ended, which the agent does not
+    answer (its answer would not be flown); that frame is rendered only when there is a hook.
+    The hook is how a caller draws videos, records demonstrations or scores a detector,
+    without a flight loop of its own.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from skydodge.envs.avoid import AvoidTask, EnvConfig
+from skydodge.errors import SkydodgeError
+from skydodge.geometry import wrap_angle
+from skydodge.pipeline import Agent, Decision, Sensed
+from skydodge.sim.encounters import EncounterSpec
+
+MANOEUVRE_DEG = 5.0  # a heading command this far off the mission heading is a manoeuvre
+DETECTION_TOLERANCE_PX = 10.0  # how far a track may sit from the obstacle and still be on it
+
+Seeds = tuple[int, int]  # an encounter's (agent seed, camera noise seed)
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One frame of one encounter, as the per-frame hook sees it (module docstring)."""
+
+    row: int  # the encounter's row in the batch
+    observation: np.ndarray  # (9,) the true Avoid-v0 observation
+    info: dict  # AvoidTask.info: time, true obstacle state, separations, NMAC
+    attitude: np.ndarray  # (3,) roll, pitch, heading − mission heading (rad)
+    positions: tuple[np.ndarray, np.ndarray]  # ownship and intruder, NED (m)
+    ttc_true_s: float  # range / −range rate while closing, else inf
+    image: np.ndarray | None  # the camera frame, when the rollout renders (valid during the
+    # call only: the buffer is drawn over at the next frame; copy it to keep it)
+    truth: object | None  # its exact ground truth (sim/render.GroundTruth)
+    action: np.ndarray | None  # (2,) the agent's answer; None: the encounter ended here
+    reward: float | None  # of the step into this frame; None at the first frame
+    terminated: bool = False  # the step into this frame ended the episode (goal or NMAC)
+    truncated: bool = False  # the encounter's time ran out at the step into this frame
+    goal: bool = False  # the obstacle left the image at its margin, range opening
+    engaged: bool = False  # the agent's policy flies as of this frame (control/engage.py)
+
+
+FrameHook = Callable[[Frame], None]
+
+
+@dataclass
+class Flight:
+    """Per-encounter outcomes of one batch (module docstring), and its time in each stage."""
+
+    outcome: list[str]
+    goal: np.ndarray
+    nmac: np.ndarray
+    collision: np.ndarray
+    min_horizontal: np.ndarray
+    min_vertical: np.ndarray
+    min_separation: np.ndarray
+    episode_return: np.ndarray
+    duration: np.ndarray
+    first_detection: np.ndarray  # s; NaN: never
+    first_detection_range: np.ndarray
+    engaged: np.ndarray  # s; NaN: never (or an agent without an engagement judgement)
+    engaged_range: np.ndarray
+    manoeuvre_onset: np.ndarray
+    path_deviation: np.ndarray
+    stage_s: dict[str, float]
+    encounter_frames: int  # frames the agent answered, summed over the encounters
+
+    @property
+    def success(self) -> np.ndarray:
+        """The goal reached without an NMAC."""
+        return self.goal & ~self.nmac
+
+
+def fly(
+    agent: Agent,
+    specs: Sequence[EncounterSpec],
+    seeds: Sequence[Seeds],
+    config: EnvConfig,
+    renderer=None,
+    on_frame: FrameHook | None = None,
+) -> Flight:
+    """Fly ``specs`` together with ``agent`` until each has ended (module docstring). Camera
+    frames are rendered when ``renderer`` is given (an agent that ``needs_frames`` needs one);
+    ``on_frame`` sees every frame of every encounter."""
+    if agent.needs_frames and renderer is None:
+        raise SkydodgeError("this agent needs camera frames: give fly() a renderer")
+    num = len(specs)
+    task = AvoidTask(config.model_copy(update={"suite": None}), num)
+    observation = task.reset(list(specs))
+    world = task.world
+    agent.reset([agent_seed for agent_seed, _ in seeds])
+    camera = None if renderer is None else _Camera(renderer, seeds, config)
+    outcomes = _Outcomes(world, config)
+    step_into = None  # (reward, terminated, truncated, goal) of the step into this frame
+    steps = 0
+    while True:
+        done = outcomes.done
+        # The frames shown now: those still flying and, to a hook, those that just ended.
+        shown = ~done | outcomes.just_ended if on_frame is not None else ~done
+        if camera is not None:
+            camera.render(world, shown)
+        own = world.ownship.state
+        attitude = np.column_stack(
+            [own.roll, own.pitch, wrap_angle(own.yaw - world.mission_heading)]
+        )
+        decision = None
+        if not done.all():
+            if agent.needs_frames:
+                decision = agent.act(Sensed(attitude, frames=camera.frames, active=~done))
+            else:
+                decision = agent.act(Sensed(attitude, state=observation))
+            outcomes.decided(decision)
+        if on_frame is not None:
+            for row in np.flatnonzero(shown):
+                on_frame(_frame(task, row, observation, attitude, camera, decision, step_into))
+        if decision is None:
+            break
+        observation, *step_into = task.step(decision.action)
+        steps += 1
+        outcomes.stepped(*step_into)
+        if outcomes.done.all() and on_frame is None:
+            break
+    stage_s = agent.timings() | ({"render": camera.seconds} if camera is not None else {})
+    return outcomes.flight(stage_s, steps * num)
+
+
+class _Camera:
+    """The rendered frames of a batch: each encounter rendered with its own noise stream."""
+
+    def __init__(self, renderer, seeds: Sequence[Seeds], config: EnvConfig) -> None:
+        self.renderer = renderer
+        self.sensors = [np.random.default_rng(sensor_seed) for _, sensor_seed in seeds]
+        shape = (len(seeds), config.camera.height, config.camera.width, 3)
+        self.frames = np.zeros(shape, np.uint8)
+        self.truths: list = [None] * len(seeds)
+        self.seconds = 0.0
+
+    def render(self, world, rows: np.ndarray) -> None:
+        began = time.perf_counter()
+        scenes = world.scenes()
+        for row in np.flatnonzero(rows):
+            self.renderer.reseed(self.sensors[row])  # this encounter's stream, continued
+            self.frames[row], self.truths[row] = self.renderer.render(scenes[row])
+        self.seconds += time.perf_counter() - began
+
+
+class _Outcomes:
+    """The outcomes of a batch (:class:`Flight`), measured as it flies: what the agent decided
+    at each frame, and how each encounter stood when it ended."""
+
+    def __init__(self, world, config: EnvConfig) -> None:
+        num = len(world.time)
+        self.world, self.config = world, config
+        self.start = world.ownship.state.position[:, :2].copy()
+        heading = world.mission_heading
+        self.across = np.column_stack([-np.sin(heading), np.cos(heading)])
+        self.done, self.just_ended, self.goal = np.zeros((3, num), bool)
+        self.nmac, self.collision = np.zeros((2, num), bool)
+        self.first_detection, self.first_range = np.full((2, num), np.nan)
+        self.engaged, self.engaged_range, self.onset = np.full((3, num), np.nan)
+        self.deviation, self.duration, self.returns = np.zeros((3, num))
+        self.minima = {name: np.zeros(num) for name in ("horizontal", "vertical", "separation")}
+
+    def decided(self, decision: Decision) -> None:
+        """The agent's answer to this frame: a first detection, engagement or manoeuvre."""
+        world, flying = self.world, ~self.done
+        seen = sees_the_obstacle(decision, world.obstacle, self.config) & flying
+        self._first(seen, self.first_detection, self.first_range)
+        if decision.engaged is not None:
+            self._first(decision.engaged & flying, self.engaged, self.engaged_range)
+        heading_change = np.abs(np.clip(decision.action[:, 0], -1, 1))
+        turning = (heading_change * self.config.max_heading_change_deg >= MANOEUVRE_DEG) & flying
+        self.onset[turning & np.isnan(self.onset)] = world.time[turning & np.isnan(self.onset)]
+
+    def _first(self, now: np.ndarray, when: np.ndarray, at_range: np.ndarray) -> None:
+        first = now & np.isnan(when)
+        when[first], at_range[first] = self.world.time[first], self.world.obstacle.range_m[first]
+
+    def stepped(self, reward, terminated, truncated, reached) -> None:
+        """After a step: the return, the deviation, and each encounter that ended with it."""
+        world, done = self.world, self.done
+        self.returns += np.where(done, 0.0, reward)
+        position = world.ownship.state.position[:, :2]
+        cross_track = np.abs(np.einsum("nd,nd->n", position - self.start, self.across))
+        self.deviation = np.where(done, self.deviation, np.maximum(self.deviation, cross_track))
+        ended = (terminated | truncated) & ~done
+        self.goal[ended], self.duration[ended] = reached[ended], world.time[ended]
+        self.nmac[ended], self.collision[ended] = world.nmac[ended], world.collision[ended]
+        self.minima["horizontal"][ended] = world.min_horizontal[ended]
+        self.minima["vertical"][ended] = world.min_vertical[ended]
+        self.minima["separation"][ended] = world.min_separation[ended]
+        self.done |= ended
+        self.just_ended = ended
+
+    def flight(self, stage_s: dict[str, float], encounter_frames: int) -> Flight:
+        collision, nmac, goal = self.collision, self.nmac, self.goal
+        outcome = np.where(
+            collision, "collision", np.where(nmac, "nmac", np.where(goal, "goal", "clear"))
+        )
+        return Flight(
+            outcome=outcome.tolist(),
+            goal=goal,
+            nmac=nmac | collision,
+            collision=collision,
+            min_horizontal=self.minima["horizontal"],
+            min_vertical=self.minima["vertical"],
+            min_separation=self.minima["separation"],
+            episode_return=self.returns,
+            duration=self.duration,
+            first_detection=self.first_detection,
+            first_detection_range=self.first_range,
+            engaged=self.engaged,
+            engaged_range=self.engaged_range,
+            manoeuvre_onset=self.onset,
+            path_deviation=self.deviation,
+            stage_s=stage_s,
+            encounter_frames=encounter_frames,
+        )
+
+
+def _frame(task: AvoidTask, row: int, observation, attitude, camera, decision, step_into):
+    """Row ``row``'s :class:`Frame` now (module docstring)."""
+    world = task.world
+    rate = float(world.range_rate[row])
+    reward = terminated = truncated = reached = False
+    if step_into is not None:
+        reward, terminated, truncated, reached = (value[row] for value in step_into)
+    ended_here = bool(terminated or truncated)  # so the agent's answer is not flown
+    return Frame(
+        row=row,
+        observation=observation[row],
+        info=task.info(row),
+        attitude=attitude[row],
+        positions=(world.ownship.state.position[row].copy(), world.intruder_position[row].copy()),
+        ttc_true_s=float(world.obstacle.range_m[row]) / -rate if rate < 0 else np.inf,
+        image=None if camera is None else camera.frames[row],
+        truth=None if camera is None else camera.truths[row],
+        action=None if ended_here else np.asarray(decision.action[row], float),
+        reward=None if step_into is None else float(reward),
+        terminated=bool(terminated),
+        truncated=bool(truncated),
+        goal=bool(reached),
+        engaged=not ended_here and decision.engaged is not None and bool(decision.engaged[row]),
+    )
+
+
+def sees_the_obstacle(decision: Decision, obstacle, config: EnvConfig) -> np.ndarray:
+    """Does each agent see *the obstacle* in this frame (N,)? A state agent sees the truth, so
+    its detection is one. A vision agent's track may be on a patch of ground: it counts only
+    with the obstacle in view and the track's centre within ``DETECTION_TOLERANCE_PX`` plus the
+    obstacle's radius (of a disc of its pixel count) of the obstacle's true centre."""
+    if decision.uv is None:
+        return decision.detected
+    half = np.array([config.camera.width, config.camera.height]) / 2
+    miss_px = np.linalg.norm(decision.uv * half - np.column_stack([obstacle.u, obstacle.v]), axis=1)
+    radius = np.sqrt(obstacle.pixels / np.pi)
+    return decision.detected & obstacle.visible & (miss_px <= DETECTION_TOLERANCE_PX + radius)
