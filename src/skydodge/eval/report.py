@@ -33,6 +33,7 @@ from typing import Any
 from skydodge.config import atomic_write_bytes, atomic_write_text
 from skydodge.eval import EvalError
 from skydodge.eval.metrics import EncounterResult, summarise
+from skydodge.viz.tables import detector_table, markdown_table, plot_curves
 
 NONE = "—"
 CSS = """
@@ -183,8 +184,6 @@ def detector_section(results: Path, out: Path) -> Section:
             "--method cnn --method u2netp --method tophat --method sr "
             f"--json {results / 'detector' / 'all.json'}",
         )
-    from skydodge.perception.saliency.cli import markdown_table, plot_curves
-
     methods: list[dict] = []
     for path in files:
         payload = load_json(path)
@@ -194,7 +193,7 @@ def detector_section(results: Path, out: Path) -> Section:
                 require(entry, "method", "maxF", "by_size", "curves")
         methods += entries
     with reading(files, "`skydodge detector eval` results"):
-        table = markdown_table(methods)
+        table = detector_table(methods)
         plot_curves(methods, out / "detector_curves.png")
         frames = {json.dumps({b: g["frames"] for b, g in m["by_size"].items()}) for m in methods}
     note = (
@@ -258,7 +257,7 @@ def tracking_section(results: Path, out: Path) -> Section:
                 cells = [fmt(figures.get(key), kind) for key, (_, kind) in TRACKING_COLUMNS.items()]
                 rows.append([name, suite, *cells])
     header = ["configuration", "suite", *(heading for heading, _ in TRACKING_COLUMNS.values())]
-    return Section("Tracking", markdown_rows(header, rows), files)
+    return Section("Tracking", markdown_table(header, rows), files)
 
 
 def learning_section(results: Path, out: Path) -> Section:
@@ -351,7 +350,7 @@ def safety_section(results: Path, out: Path) -> Section:
     parts, sources = [], list(files)
     for suite, runs in suites.items():
         rows = [safety_row(path, summary) for path, summary in runs]
-        parts.append(f"### Suite `{suite}`\n\n{markdown_rows(SAFETY_HEADER, rows)}")
+        parts.append(f"### Suite `{suite}`\n\n{markdown_table(SAFETY_HEADER, rows)}")
         records: dict[str, list[EncounterResult]] = {}
         agents = [summary["agent"] for _, summary in runs]
         for path, summary in runs:
@@ -422,7 +421,7 @@ def sight_section(results: Path, out: Path) -> Section:
         "in which that happens before the NMAC, and the median time left then. No detector sees "
         "a target that covers no pixel."
     )
-    return Section(title, f"{intro}\n\n{markdown_rows(header, rows)}", files)
+    return Section(title, f"{intro}\n\n{markdown_table(header, rows)}", files)
 
 
 def bench_section(results: Path, out: Path) -> Section:
@@ -445,7 +444,7 @@ def bench_section(results: Path, out: Path) -> Section:
                     rows += [[f"{key}.{sub}", fmt(inner)] for sub, inner in value.items()]
                 else:
                     rows.append([key, fmt(value)])
-        parts.append(f"### `{path.name}`\n\n{markdown_rows(['figure', 'value'], rows)}")
+        parts.append(f"### `{path.name}`\n\n{markdown_table(['figure', 'value'], rows)}")
     return Section("Benchmarks", "\n\n".join(parts) + "\n", files)
 
 
@@ -463,11 +462,6 @@ def fmt(value: Any, kind: str = "auto") -> str:
         "num": f"{value:.2f}",
         "auto": f"{value:.4g}" if isinstance(value, float) else str(value),
     }[kind]
-
-
-def markdown_rows(header: list[str], rows: list[list[str]]) -> str:
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    return "\n".join(lines + ["| " + " | ".join(row) + " |" for row in rows]) + "\n"
 
 
 # ------------------------------------------------------------------------------------ figures

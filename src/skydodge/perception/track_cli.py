@@ -1,5 +1,6 @@
 """``skydodge track``: watch the tracker on one encounter (``run``), score it on a suite (``eval``),
-score a suite's recorded detections again under other tracker settings (``replay``).
+score a suite's recorded detections again under other tracker settings (``replay``), and say
+why the frames of a recording whose target is not held are not (``misses``).
 
 ``--method truth-noise`` is the ground truth + noise saliency source of ``track_eval.py`` (a
 benchmark aid, not a detector); every other name is a detector of ``make_method``. Encounter
@@ -189,3 +190,22 @@ def print_tracking(results: dict, title: str) -> None:
 
 def _cell(value: float | int | None) -> str:
     return "-" if value is None else f"{value:.3f}" if isinstance(value, float) else str(value)
+
+
+@track_app.command("misses")
+def track_misses_command(
+    recording: Annotated[
+        Path,
+        typer.Argument(exists=True, dir_okay=False, help="A recording of `track eval --record`."),
+    ],
+    tracker: TrackerOption = None,
+) -> None:
+    """Why the track is not held: each frame of a target of >= 4 px, replayed with the
+    tracker, is held, has no candidate on the target (the detector's miss), has one but no
+    confirmed track yet, or has one while the track is elsewhere; by size band and intruder
+    kind (``track_diagnose.py``)."""
+    from skydodge.perception.recording import Recording
+    from skydodge.perception.track_diagnose import track_misses
+
+    misses = track_misses(Recording.load(recording), tracker_config(tracker))
+    typer.echo("\n".join(misses.lines(str(recording))))

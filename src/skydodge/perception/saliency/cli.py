@@ -1,12 +1,14 @@
-"""``skydodge data`` (render datasets) and ``skydodge detector`` (evaluate, predict).
+"""``skydodge data`` (render datasets) and ``skydodge detector`` (evaluate, predict, train,
+and ``detector diagnose``: why a detector scores what it scores).
 
-Heavy imports (the simulator, OpenCV, pysodmetrics, matplotlib) happen inside the commands, so
-that ``skydodge --help`` stays fast.
+The commands are thin: the work is done by library functions (``evaluate.py``,
+``diagnose.py``, ``viz/tables.py``) that a Python user calls without Typer. Heavy imports (the
+simulator, OpenCV, pysodmetrics, matplotlib) happen inside the commands, so that ``skydodge
+--help`` stays fast.
 """
 
 from __future__ import annotations
 
-import io
 import json
 from pathlib import Path
 from typing import Annotated
@@ -16,11 +18,17 @@ from rich.console import Console
 from rich.progress import track
 from rich.table import Table
 
-from skydodge.config import atomic_write_bytes, atomic_write_text
+from skydodge.config import atomic_write_text
 from skydodge.perception import PerceptionError
+from skydodge.viz.tables import METRICS, detector_table, number, plot_curves
 
 data_app = typer.Typer(no_args_is_help=True, help="Saliency datasets: render them from encounters.")
 detector_app = typer.Typer(no_args_is_help=True, help="Obstacle detectors: evaluate and run them.")
+diagnose_app = typer.Typer(
+    no_args_is_help=True,
+    help="Why a detector scores what it scores: the diagnoses the model cards quote.",
+)
+detector_app.add_typer(diagnose_app, name="diagnose")
 console = Console()
 
 MethodOption = Annotated[
@@ -94,24 +102,12 @@ def detector_eval(
     each after the first also holds ``paired_with_first``: which targets it and the first find
     (``metrics.paired_detections``), the comparison that tells two close models apart.
     """
-    from skydodge.perception.saliency.data import SaliencyDataset
-    from skydodge.perception.saliency.metrics import SaliencyEvaluator, paired_detections
+    from skydodge.perception.saliency.evaluate import evaluate_detectors
 
-    dataset = SaliencyDataset(data)
-    detectors = _detectors(method, weights or [])
-    frames = range(min(limit or len(dataset), len(dataset)))
-    evaluators = [SaliencyEvaluator(d.size_calibration) for d in detectors]
-    for index in track(frames, description=f"evaluating on {data}", transient=True):
-        sample = dataset[index]
-        for detector, evaluator in zip(detectors, evaluators, strict=True):
-            above = (sample.meta or {}).get("above_horizon")
-            evaluator.step(detector.predict(sample.image), sample.mask, above)
-    results = [e.results(d.name) for d, e in zip(detectors, evaluators, strict=True)]
-    for evaluator, result in zip(evaluators[1:], results[1:], strict=True):
-        result["paired_with_first"] = paired_detections(evaluators[0].scores, evaluator.scores)
+    results = evaluate_detectors(data, method, weights or [], limit, progress=True)
     payload = results[0] if len(results) == 1 else results
     atomic_write_text(json_out, json.dumps(payload, indent=1))
-    print_results(results, f"{data} ({len(frames)} frames)")
+    print_results(results, f"{data} ({results[0]['frames']} frames)")
     print_paired(results)
     write_comparison(results, plot, markdown)
     console.print(f"wrote {json_out}")
@@ -174,21 +170,8 @@ def write_comparison(results: list[dict], plot: Path | None, markdown: Path | No
         plot_curves(results, plot)
         console.print(f"wrote {plot}")
     if markdown:
-        atomic_write_text(markdown, markdown_table(results))
+        atomic_write_text(markdown, detector_table(results))
         console.print(f"wrote {markdown}")
-
-
-def _detectors(methods: list[str], weights: list[Path]):
-    """Each method, the learned ones taking ``weights`` in order (the shipped ones after)."""
-    from skydodge.perception.saliency import LEARNED, make_method
-
-    learned = [name for name in methods if name in LEARNED]
-    if len(weights) > len(learned):
-        raise PerceptionError(
-            f"{len(weights)} --weights for {len(learned)} learned methods ({', '.join(learned)})"
-        )
-    queue = list(weights)
-    return [make_method(n, queue.pop(0) if n in LEARNED and queue else None) for n in methods]
 
 
 @detector_app.command("train")
@@ -328,27 +311,6 @@ def detector_export(
     console.print(f"wrote {out}")
 
 
-METRICS = ("maxF", "meanF", "adpF", "MAE", "Sm", "Em", "Pd", "FA_per_image")
-METRICS += ("centroid_err_px", "O_rel_err")
-
-
-def markdown_table(results: list[dict]) -> str:
-    """Every method (rows) by every metric overall, then max-F and Pd per size band and the
-    false alarms on frames without an obstacle."""
-    from skydodge.perception.saliency.metrics import SIZE_BANDS
-
-    banded = [(key, band) for key in ("maxF", "Pd") for band in SIZE_BANDS]
-    banded.append(("FA_per_image", "none"))
-    header = ["method", *METRICS, *(f"{key} ({band})" for key, band in banded)]
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    for result in results:
-        cells = [_cell(result.get(key)) for key in METRICS]
-        cells += [_cell(result["by_size"][band].get(key)) for key, band in banded]
-        lines.append(f"| {result['method']} | " + " | ".join(cells) + " |")
-    counts = ", ".join(f"{b}: {g['frames']}" for b, g in results[0]["by_size"].items())
-    return "\n".join(lines) + f"\n\nFrames per size band (target pixels): {counts}.\n"
-
-
 def print_results(results: list[dict], title: str) -> None:
     """One table per method: the metrics down, overall and each size band across."""
     keys = METRICS
@@ -359,7 +321,7 @@ def print_results(results: list[dict], title: str) -> None:
         for name, group in groups.items():
             table.add_column(f"{name} ({group['frames']})", justify="right")
         for key in keys:
-            cells = [_cell(group.get(key)) for group in groups.values()]
+            cells = [number(group.get(key)) for group in groups.values()]
             table.add_row(key, *cells)
         console.print(table)
 
@@ -372,10 +334,10 @@ def print_paired(results: list[dict]) -> None:
     table = Table(title=f"targets found, each method against method {first}")
     for column in ("method", "targets", "both", f"only {first}", "only this", "neither", "p"):
         table.add_column(column, justify="left" if column == "method" else "right")
-    for number, result in enumerate(results[1:], start=2):
+    for position, result in enumerate(results[1:], start=2):
         for group, counts in result["paired_with_first"].items():
             table.add_row(
-                f"{number} ({result['method']}), {group}",
+                f"{position} ({result['method']}), {group}",
                 *(str(counts[key]) for key in ("targets", "both", "only_first", "only_other")),
                 str(counts["neither"]),
                 f"{counts['p_value']:.3g}",
@@ -383,31 +345,172 @@ def print_paired(results: list[dict]) -> None:
     console.print(table)
 
 
-def _cell(value: float | None) -> str:
-    return "–" if value is None else f"{value:.3f}"
+# --------------------------------------------------------------------- skydodge detector diagnose
+DataOption = Annotated[
+    Path, typer.Option(help="Dataset folder (Image/ and Mask/, any SOD layout).")
+]
+OneMethodOption = Annotated[str, typer.Option(help="cnn, u2netp, sr, fg, ft or tophat.")]
+BandOption = Annotated[str, typer.Option(help="The targets' size band: <10, 10-100 or >100.")]
+LimitOption = Annotated[int | None, typer.Option(min=1, help="Only the first N frames.")]
+ComparedWeightsOption = Annotated[
+    list[Path] | None,
+    typer.Option(
+        "--weights", help="Weights of each detector to compare (repeat; default: shipped)."
+    ),
+]
 
 
-def plot_curves(results: list[dict], path: Path) -> None:
-    """Precision–recall curves and F-measure against threshold, every method on one figure."""
-    import matplotlib
+def show_progress() -> bool:
+    """Progress bars only on a terminal: piped, the figures come out as they are."""
+    return console.is_terminal
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
-    figure, (pr, fm) = plt.subplots(1, 2, figsize=(10, 4.2))
-    for result in results:
-        curves = result["curves"]
-        pr.plot(curves["recall"], curves["precision"], label=result["method"])
-        thresholds = [i / 255 for i in range(len(curves["F"]))]
-        best = f" (max {result['maxF']:.3f})" if result["maxF"] is not None else ""
-        fm.plot(thresholds, curves["F"], label=result["method"] + best)
-    pr.set(xlabel="recall", ylabel="precision", xlim=(0, 1), ylim=(0, 1), title="precision–recall")
-    fm.set(xlabel="threshold", ylabel="F (β² = 0.3)", xlim=(0, 1), ylim=(0, 1), title="F-measure")
-    for axes in (pr, fm):
-        axes.grid(alpha=0.3)
-        axes.legend()
-    figure.tight_layout()
-    buffer = io.BytesIO()
-    figure.savefig(buffer, format="png", dpi=120)
-    plt.close(figure)
-    atomic_write_bytes(path, buffer.getvalue())
+def echo_lines(lines: list[str]) -> None:
+    """Plain text out, as it is (no Rich markup: the figures hold brackets)."""
+    typer.echo("\n".join(lines))
+
+
+@diagnose_app.command("bound")
+def diagnose_bound(
+    data: DataOption,
+    method: OneMethodOption = "cnn",
+    weights: WeightsOption = None,
+    limit: LimitOption = None,
+) -> None:
+    """How far max-F can rise on a dataset's size mix: the detector's maps, then with the maps
+    of one or two size bands made exact (``diagnose.max_f_bound``)."""
+    from skydodge.perception.saliency import make_method
+    from skydodge.perception.saliency.data import SaliencyDataset
+    from skydodge.perception.saliency.diagnose import max_f_bound
+
+    dataset = SaliencyDataset(data)
+    result = max_f_bound(dataset, make_method(method, weights), limit, progress=show_progress())
+    echo_lines(result.lines(f"{method} on {data}"))
+
+
+@diagnose_app.command("misses")
+def diagnose_misses(
+    data: DataOption,
+    out: Annotated[Path, typer.Option(help="The grid of missed targets to write (.png).")],
+    method: OneMethodOption = "cnn",
+    weights: WeightsOption = None,
+    band: BandOption = "10-100",
+    horizon: Annotated[str, typer.Option(help="below, above or any.")] = "below",
+    limit: Annotated[int | None, typer.Option(min=1, help="Look at the first N frames.")] = None,
+    count: Annotated[int, typer.Option(min=1, help="Show the first N misses.")] = 12,
+    columns: Annotated[int, typer.Option(min=1, help="Tiles per row.")] = 3,
+) -> None:
+    """Show the targets a detector misses: a grid of enlarged crops, each beside its exact
+    mask, captioned with its frame, intruder, range, pixels and peak saliency inside the mask
+    (``diagnose.find_misses``)."""
+    from skydodge.perception.saliency import make_method
+    from skydodge.perception.saliency.data import SaliencyDataset
+    from skydodge.perception.saliency.diagnose import find_misses, misses_figure
+    from skydodge.viz.gallery import write_png
+
+    sides = {"below": False, "above": True, "any": None}
+    if horizon not in sides:
+        raise PerceptionError(f"--horizon must be below, above or any, got {horizon!r}")
+    dataset = SaliencyDataset(data)
+    detector = make_method(method, weights)
+    search = find_misses(
+        dataset, detector, band, sides[horizon], limit, count, progress=show_progress()
+    )
+    if not search.misses:
+        raise PerceptionError(f"no missed {band} px target in the {search.looked} looked at")
+    write_png(out, misses_figure(search.misses, columns))
+    typer.echo(f"wrote {out}: the first {len(search.misses)} misses, among {search.looked} targets")
+
+
+@diagnose_app.command("camera-stress")
+def diagnose_camera_stress(
+    data: DataOption,
+    method: OneMethodOption = "cnn",
+    weights: ComparedWeightsOption = None,
+    limit: LimitOption = None,
+) -> None:
+    """What each detector loses through a worse camera: Pd (>= 10 px) / Pd (10-100 px below
+    the horizon) / false alarms per frame, as rendered and after each fixed degradation
+    (``diagnose.camera_stress``)."""
+    from skydodge.perception.saliency import make_method
+    from skydodge.perception.saliency.data import SaliencyDataset
+    from skydodge.perception.saliency.diagnose import camera_stress
+
+    dataset = SaliencyDataset(data)
+    detectors = {str(w or "shipped " + method): make_method(method, w) for w in weights or [None]}
+    result = camera_stress(dataset, detectors, limit, progress=show_progress())
+    echo_lines(result.lines(str(data)))
+
+
+@diagnose_app.command("sizes")
+def diagnose_sizes(
+    data: DataOption,
+    method: Annotated[str, typer.Option(help="cnn or u2netp.")] = "cnn",
+    weights: Annotated[
+        Path | None,
+        typer.Option(help="Weights (.pt) beside their size calibration; default: shipped."),
+    ] = None,
+    limit: LimitOption = None,
+) -> None:
+    """How well a learned detector's blob sizes follow the targets' true sizes, raw and
+    calibrated: the slope of ln O for areas under 15 px, the median size per area band and
+    the median error of ln O (``diagnose.size_check``)."""
+    from skydodge.perception.saliency import LEARNED
+    from skydodge.perception.saliency.data import SaliencyDataset
+    from skydodge.perception.saliency.diagnose import frame_range, size_check
+    from skydodge.perception.saliency.infer import LearnedSaliency
+    from skydodge.perception.saliency.size import SizeCalibration, calibration_path
+    from skydodge.shipped import shipped
+
+    if method not in LEARNED:
+        raise PerceptionError(f"only learned detectors ({', '.join(LEARNED)}) have blob sizes")
+    weights = weights or shipped(f"detector_{method}.pt")
+    dataset = SaliencyDataset(data)
+    detector = LearnedSaliency(method, weights, calibrated=False)
+    calibration = SizeCalibration.load(calibration_path(weights))
+    samples = (dataset[i] for i in frame_range(dataset, limit))
+    echo_lines(size_check(samples, detector, calibration).lines(f"{weights} on {data}"))
+
+
+@diagnose_app.command("sweep")
+def diagnose_sweep(
+    data: DataOption,
+    method: OneMethodOption = "cnn",
+    weights: ComparedWeightsOption = None,
+    limit: LimitOption = None,
+) -> None:
+    """What the blob confirmation level trades: Pd against false alarms at each level, for
+    one or more detectors (``diagnose.confirmation_sweep``)."""
+    from skydodge.perception.saliency import make_method
+    from skydodge.perception.saliency.data import SaliencyDataset
+    from skydodge.perception.saliency.diagnose import confirmation_sweep
+
+    dataset = SaliencyDataset(data)
+    for w in weights or [None]:
+        result = confirmation_sweep(
+            dataset, make_method(method, w), limit=limit, progress=show_progress()
+        )
+        echo_lines(result.lines(f"{w or 'shipped ' + method} on {data}"))
+
+
+@diagnose_app.command("context")
+def diagnose_context(
+    data: DataOption,
+    method: OneMethodOption = "cnn",
+    weights: WeightsOption = None,
+    band: BandOption = "10-100",
+    crop: Annotated[
+        list[int] | None, typer.Option(min=8, help="Crop sides, px (repeat; default 192 128 64).")
+    ] = None,
+    limit: LimitOption = None,
+) -> None:
+    """Are a detector's misses a matter of context? Each target scored on the whole frame and
+    on square crops centred on it, above and below the horizon (``diagnose.context_probe``)."""
+    from skydodge.perception.saliency import make_method
+    from skydodge.perception.saliency.data import SaliencyDataset
+    from skydodge.perception.saliency.diagnose import CROPS, context_probe
+
+    dataset = SaliencyDataset(data)
+    detector = make_method(method, weights)
+    result = context_probe(dataset, detector, band, crop or CROPS, limit, progress=show_progress())
+    echo_lines(result.lines(str(data)))
