@@ -13,6 +13,7 @@ from py_sod_metrics import MAE, Emeasure, Fmeasure, Smeasure
 from typer.testing import CliRunner
 
 from skydodge.perception import PerceptionError
+from skydodge.perception.blobs import Truth
 from skydodge.perception.obstacle import Candidate
 from skydodge.perception.recording import Encounter, FrameTruth, Recording
 from skydodge.perception.saliency import SaliencyMethod, make_method
@@ -40,12 +41,7 @@ from skydodge.perception.saliency.evaluate import (
     evaluate_detectors,
     make_detectors,
 )
-from skydodge.perception.saliency.metrics import (
-    FrameScore,
-    SaliencyEvaluator,
-    Truth,
-    paired_detections,
-)
+from skydodge.perception.saliency.metrics import FrameScore, SaliencyEvaluator, paired_detections
 from skydodge.perception.saliency.size import SizeCalibration
 from skydodge.perception.track_diagnose import CLASSES, track_misses
 from skydodge.viz.gallery import grid, target_tile

@@ -1,7 +1,8 @@
 import numpy as np
 import pytest
 
-from skydodge.perception.obstacle import CONFIRM_PEAK, Gate, detection_threshold, extract
+from skydodge.perception.blobs import CONFIRM_PEAK, detection_threshold
+from skydodge.perception.obstacle import Gate, extract
 from skydodge.perception.tracked import TrackedObserver
 from skydodge.perception.tracker import TrackerConfig
 

@@ -242,3 +242,15 @@ def test_the_command_writes_the_report(results, tmp_path):
     assert result.exit_code == 0, result.output
     assert "report.md" in result.output
     assert (out / "report.md").is_file() and (out / "report.html").is_file()
+
+
+def test_the_committed_report_is_the_one_its_results_make(tmp_path, monkeypatch):
+    """docs/report/report.md is what `skydodge report` makes of docs/results (run, as its
+    README says, from the checkout's root): a result or a note changed without the report
+    rebuilt fails here."""
+    from pathlib import Path
+
+    monkeypatch.chdir(Path(__file__).parents[1])
+    write_report(Path("docs/results"), tmp_path)
+    committed = Path("docs/report/report.md").read_text(encoding="utf-8")
+    assert (tmp_path / "report.md").read_text(encoding="utf-8") == committed

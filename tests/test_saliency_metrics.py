@@ -8,11 +8,10 @@ import pytest
 from py_sod_metrics import MAE, Emeasure, Fmeasure, Smeasure
 
 from skydodge.perception import PerceptionError
+from skydodge.perception.blobs import Truth, find_blobs
 from skydodge.perception.saliency.metrics import (
     FrameScore,
     SaliencyEvaluator,
-    Truth,
-    find_blobs,
     paired_detections,
     score_frame,
 )

@@ -207,7 +207,7 @@ def test_a_stale_silhouette_table_is_a_clear_error(monkeypatch):
     stale = dict(intruders.shipped_silhouettes()) | {"bird_fingerprint": "0" * 16}
     monkeypatch.setattr(intruders, "shipped_silhouettes", lambda: stale)
     fresh = intruders.IntruderType(IntruderKind.BIRD, (8.0, 18.0), 1.5, 3.0, 0.5)
-    with pytest.raises(SimError, match=r"python -m skydodge\.sim\.intruders"):
+    with pytest.raises(SimError, match=r"skydodge sim silhouettes"):
         _ = fresh.area
 
 

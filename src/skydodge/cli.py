@@ -186,6 +186,31 @@ def sim_render(
     console.print(f"wrote {out}")
 
 
+@sim_app.command("gallery")
+def sim_gallery(
+    out: Annotated[Path, typer.Option(help="PNG to write.")] = Path("docs/gallery.png"),
+    columns: Annotated[int, typer.Option(min=1, help="Tiles per row.")] = 4,
+) -> None:
+    """A captioned grid of typical rendered frames, far targets with a 4× inset of their box."""
+    from skydodge.viz.gallery import render_gallery
+
+    render_gallery(out, columns)
+    console.print(f"wrote {out}")
+
+
+@sim_app.command("silhouettes")
+def sim_silhouettes() -> None:
+    """Measure the intruders' silhouette tables again and write them into the package
+    (``skydodge/data/silhouettes.npz``): after changing an intruder's shape."""
+    from importlib import resources
+
+    from skydodge.sim.intruders import SILHOUETTES, write_silhouettes
+
+    target = resources.files("skydodge.data").joinpath(SILHOUETTES)
+    write_silhouettes(target)
+    console.print(f"wrote {target}")
+
+
 def report_figures(results: dict, title: str, json_out: Path | None) -> None:
     """A benchmark's figures: as a table, and as JSON when asked."""
     print_summary(results, title)

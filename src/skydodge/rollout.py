@@ -52,6 +52,7 @@ from skydodge.errors import SkydodgeError
 from skydodge.geometry import wrap_angle
 from skydodge.pipeline import Agent, Decision, Sensed
 from skydodge.sim.encounters import EncounterSpec
+from skydodge.sim.render import GroundTruth, Renderer
 
 MANOEUVRE_DEG = 5.0  # a heading command this far off the mission heading is a manoeuvre
 DETECTION_TOLERANCE_PX = 10.0  # how far a track may sit from the obstacle and still be on it
@@ -71,7 +72,7 @@ class Frame:
     ttc_true_s: float  # range / −range rate while closing, else inf
     image: np.ndarray | None  # the camera frame, when the rollout renders (valid during the
     # call only: the buffer is drawn over at the next frame; copy it to keep it)
-    truth: object | None  # its exact ground truth (sim/render.GroundTruth)
+    truth: GroundTruth | None  # its exact ground truth
     action: np.ndarray | None  # (2,) the agent's answer; None: the encounter ended here
     reward: float | None  # of the step into this frame; None at the first frame
     terminated: bool = False  # the step into this frame ended the episode (goal or NMAC)
@@ -116,7 +117,7 @@ def fly(
     specs: Sequence[EncounterSpec],
     seeds: Sequence[Seeds],
     config: EnvConfig,
-    renderer=None,
+    renderer: Renderer | None = None,
     on_frame: FrameHook | None = None,
 ) -> Flight:
     """Fly ``specs`` together with ``agent`` until each has ended (module docstring). Camera
@@ -167,12 +168,12 @@ def fly(
 class _Camera:
     """The rendered frames of a batch: each encounter rendered with its own noise stream."""
 
-    def __init__(self, renderer, seeds: Sequence[Seeds], config: EnvConfig) -> None:
+    def __init__(self, renderer: Renderer, seeds: Sequence[Seeds], config: EnvConfig) -> None:
         self.renderer = renderer
         self.sensors = [np.random.default_rng(sensor_seed) for _, sensor_seed in seeds]
         shape = (len(seeds), config.camera.height, config.camera.width, 3)
         self.frames = np.zeros(shape, np.uint8)
-        self.truths: list = [None] * len(seeds)
+        self.truths: list[GroundTruth | None] = [None] * len(seeds)
         self.seconds = 0.0
 
     def render(self, world, rows: np.ndarray) -> None:

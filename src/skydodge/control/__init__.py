@@ -1,12 +1,14 @@
 """Control: the policies that turn an observation into the action ``a = (ψ_ref, φ_ref)``.
 
-``rbf.py`` (Gaussian RBF networks), ``actor_critic.py`` (the RBF actor–critic learner),
-``pilots.py`` (the batched policy interface, and a scripted pilot that flies like a careful
-human), ``demos.py`` (the manual experiences it records, and their file format),
-``baselines.py`` (unequipped, the geometric rule, and one loader for every policy file),
-``sb3.py`` (Stable-Baselines3 SAC and PPO on the vector env), ``evaluate.py`` (a policy over an
-encounter suite), ``train.py`` and ``compare.py`` (training runs and learning curves) and
-``cli.py`` (``skydodge policy`` and ``skydodge demos``).
+``policy.py`` (the batched policy interface), ``rbf.py`` (Gaussian RBF networks),
+``actor_critic.py`` (the RBF actor–critic learner), ``engage.py`` (when to avoid: the
+collision-course judgement), ``pilots.py`` (a scripted pilot that flies like a careful human),
+``demos.py`` (the manual experiences and their file format), ``record.py`` (demonstrations
+flown and saved), ``baselines.py`` (unequipped, the geometric rule, and one loader for every
+policy file), ``sb3.py`` (Stable-Baselines3 SAC and PPO on the vector env), ``evaluate.py`` (a
+policy over an encounter suite, as training runs measure it), ``train.py`` and ``compare.py``
+(training runs and learning curves) and ``cli.py`` (``skydodge policy`` and ``skydodge
+demos``).
 
 What they share is here: the package's error type and the ``.npz`` files its artefacts use.
 """

@@ -28,6 +28,7 @@ from skydodge.control.evaluate import evaluate
 from skydodge.control.train import TrainConfig, read_evals, train, write_summary
 from skydodge.parallel import spawn_pool
 from skydodge.sim.encounters import resolve_suite
+from skydodge.viz.tables import markdown_table
 
 LABELS = {"rbf-ac+demos": "rbf-ac", "rbf-ac": "rbf-ac", "sac": "sac", "ppo": "ppo"}
 COST = {"sac": 0, "ppo": 1, "rbf-ac": 2}  # the slowest runs start first: the pool finishes sooner
@@ -118,19 +119,26 @@ def markdown(summary: dict) -> str:
     def steps(value) -> str:
         return "not reached" if value is None else f"{int(value):,}"
 
-    lines = [
-        f"| run | steps to {summary['target']:.0%} (seeds {summary['seeds']}) | median "
-        "| ratio to rbf-ac+demos | final success (mean) | best success |",
-        "|---|---|---|---|---|---|",
+    header = [
+        "run",
+        f"steps to {summary['target']:.0%} (seeds {summary['seeds']})",
+        "median",
+        "ratio to rbf-ac+demos",
+        "final success (mean)",
+        "best success",
     ]
-    for label, row in summary["runs"].items():
-        ratio = "—" if row["ratio"] is None else f"{row['ratio']:.2f}"
-        lines.append(
-            f"| {label} | {', '.join(map(steps, row['steps_to_90']))} "
-            f"| {steps(row['median_steps_to_90'])} | {ratio} "
-            f"| {row['final_success_mean']:.0%} | {max(row['best_success']):.0%} |"
-        )
-    return "\n".join(lines) + "\n"
+    rows = [
+        [
+            label,
+            ", ".join(map(steps, row["steps_to_90"])),
+            steps(row["median_steps_to_90"]),
+            "—" if row["ratio"] is None else f"{row['ratio']:.2f}",
+            f"{row['final_success_mean']:.0%}",
+            f"{max(row['best_success']):.0%}",
+        ]
+        for label, row in summary["runs"].items()
+    ]
+    return markdown_table(header, rows)
 
 
 def summarise(curves, labels, seeds, steps, references) -> dict:

@@ -39,7 +39,7 @@ class Evaluation:
         return self.goal & ~self.nmac
 
     def summary(self) -> dict:
-        """The figures ``skydodge policy eval`` reports (JSON-ready)."""
+        """The figures a training run logs at each evaluation (JSON-ready)."""
         kinds = np.array(self.kinds)
         return {
             "encounters": len(self.names),

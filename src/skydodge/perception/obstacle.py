@@ -1,21 +1,8 @@
 """The obstacle's image state from a saliency map: candidate blobs, and which one is the obstacle.
 
-1. *Threshold, with hysteresis.* A map is thresholded at ``max(0.5, min(2·mean, 1))``, the
-   rule the detection metrics use (``saliency/metrics.py``), so what the evaluation calls a
-   detection is what the runtime sees. Twice the mean is the adaptive threshold of the
-   salient-object literature: a map that lights up a large area (a big target, a bright cloud
-   edge) raises its own bar. The floor of 0.5 keeps a faint background response from becoming
-   blobs, since a map of empty sky, or of a target a few pixels big, has a mean near zero. A
-   component is kept only if its peak reaches :data:`CONFIRM_PEAK` (0.95): hysteresis, as in
-   Canny's edge detector — the low threshold draws the blob's outline, so that its pixel count
-   is the target's, and the high one decides whether there is a blob at all. The level was
-   chosen on the validation set (seed 11, 300 frames) with the CNN of the detector's first
-   training stage (``models/detector_cnn.md``) as the one, among 0.5, 0.8, 0.9, 0.95, 0.97,
-   0.98, 0.99 and 0.995, that maximises detections minus false alarms per frame: Pd − FA is
-   0.670 at 0.95 against 0.590 without it, false alarms fall from 0.09 to 0.01 per frame, and
-   Pd stays at 0.68 (0.91 for targets of 10 px or more). For the shipped CNN it is still the
-   best (0.688, tied with 0.97; no false alarm on validation from 0.95 up).
-2. *Candidates* are the 8-connected components above the threshold (OpenCV), each with its
+1. *Blobs*: the map's blobs by the one blob rule of ``blobs.py`` (the rule the detection
+   metrics score by, so that what the evaluation calls a detection is what the runtime sees).
+2. *Candidates* are those blobs, each with its
    saliency-weighted centre ``(u, v)`` (DESIGN.md: u right, v down, from the image centre), its
    pixel count, the target size ``O`` it stands for (the count, or through the detector's size
    calibration, ``saliency/size.py``: a CNN draws a small target larger, and a mid-sized one
@@ -59,64 +46,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-import cv2
 import numpy as np
+
+from skydodge.perception.blobs import label_blobs
 
 if TYPE_CHECKING:
     from skydodge.perception.saliency.size import SizeCalibration
-
-THRESHOLD_FLOOR = 0.5
-CONFIRM_PEAK = 0.95  # a blob's peak saliency must reach this (module doc, step 1)
-
-
-def detection_threshold(saliency: np.ndarray) -> float:
-    """The blob threshold (module doc, step 1)."""
-    return max(THRESHOLD_FLOOR, min(2.0 * float(saliency.mean()), 1.0))
-
-
-@dataclass(frozen=True)
-class Blobs:
-    """The blobs of a map as arrays, strongest first. ``x, y``: saliency-weighted centroids in
-    pixels from the top-left corner (x right, y down, pixel centres at i + ½); ``cut_x``
-    (``cut_y``): the blob touches the left or right (top or bottom) margin."""
-
-    x: np.ndarray
-    y: np.ndarray
-    pixels: np.ndarray
-    peak: np.ndarray
-    mass: np.ndarray
-    cut_x: np.ndarray
-    cut_y: np.ndarray
-
-    def __len__(self) -> int:
-        return len(self.x)
-
-
-def label_blobs(saliency: np.ndarray, confirm_peak: float = CONFIRM_PEAK) -> Blobs:
-    """The 8-connected blobs of a finite map whose peak reaches ``confirm_peak`` (module doc,
-    step 1; another level only to measure what the confirmation does)."""
-    binary = (saliency >= detection_threshold(saliency)).astype(np.uint8)
-    count, labels = cv2.connectedComponents(binary, connectivity=8)
-    inside = labels > 0
-    label = labels[inside] - 1
-    values = saliency[inside].astype(np.float64)
-    rows, cols = np.nonzero(inside)
-    n = count - 1
-    mass = np.bincount(label, values, n)
-    weight = np.maximum(mass, np.finfo(float).tiny)
-    x = np.bincount(label, values * (cols + 0.5), n) / weight
-    y = np.bincount(label, values * (rows + 0.5), n) / weight
-    pixels = np.bincount(label, minlength=n)
-    peak = np.zeros(n)
-    np.maximum.at(peak, label, values)
-    height, width = saliency.shape
-    cut_x = np.bincount(label, (cols == 0) | (cols == width - 1), n) > 0
-    cut_y = np.bincount(label, (rows == 0) | (rows == height - 1), n) > 0
-    order = np.lexsort((-mass, -peak))
-    order = order[peak[order] >= confirm_peak]
-    return Blobs(
-        x[order], y[order], pixels[order], peak[order], mass[order], cut_x[order], cut_y[order]
-    )
 
 
 @dataclass(frozen=True)

@@ -22,8 +22,8 @@ import numpy as np
 
 from skydodge.config import validate
 from skydodge.envs.avoid import EnvConfig
+from skydodge.perception.blobs import SIZE_BANDS, size_band
 from skydodge.perception.recording import Recording
-from skydodge.perception.saliency.metrics import SIZE_BANDS, size_band
 from skydodge.perception.track_eval import MIN_PIXELS, on_target
 from skydodge.perception.tracked import TrackedObserver
 from skydodge.perception.tracker import TrackerConfig

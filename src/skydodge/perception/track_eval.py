@@ -74,9 +74,9 @@ from rich.progress import track
 from skydodge.config import StrictModel, validate
 from skydodge.envs.avoid import EnvConfig
 from skydodge.parallel import spawn_pool, threads_per_worker
+from skydodge.perception.blobs import GROW_PX, SIZE_BANDS, clear_of_margin, size_band
 from skydodge.perception.recording import Detection, Encounter, FrameTruth, Recording
 from skydodge.perception.saliency import SaliencyMethod, make_method
-from skydodge.perception.saliency.metrics import GROW_PX, SIZE_BANDS, clear_of_margin, size_band
 from skydodge.perception.saliency.size import SizeCalibration
 from skydodge.perception.tracked import FRAME_LOST, TrackedObserver
 from skydodge.perception.tracker import TrackerConfig

@@ -121,7 +121,7 @@ class IntruderType:
         if tables.get(f"{self.kind}_fingerprint") != shape_fingerprint(shape):
             raise SimError(
                 f"the shipped silhouette table of {self.kind} does not match its shape; "
-                "regenerate it with `python -m skydodge.sim.intruders`"
+                "regenerate it with `skydodge sim silhouettes`"
             )
         return ShapeArea(shape, tables[f"{self.kind}_ratio"])
 
@@ -272,10 +272,3 @@ class IntruderTrack:
             kind_type = CATALOGUE[KINDS[kind]]
             result.append(kind_type.shape(phase0 + 2 * np.pi * kind_type.flap_frequency * time))
         return result
-
-
-if __name__ == "__main__":
-    # Regenerate the shipped silhouette tables after changing a shape.
-    target = resources.files("skydodge.data").joinpath(SILHOUETTES)
-    write_silhouettes(target)
-    print(f"wrote {target}")

@@ -34,7 +34,7 @@ def detector_table(results: list[dict]) -> str:
     """Every method (rows) of ``detector eval`` results by every metric overall, then max-F and
     Pd per size band and the false alarms on frames without an obstacle; then the number of
     frames per size band (of the first method's dataset)."""
-    from skydodge.perception.saliency.metrics import SIZE_BANDS
+    from skydodge.perception.blobs import SIZE_BANDS
 
     banded = [(key, band) for key in ("maxF", "Pd") for band in SIZE_BANDS]
     banded.append(("FA_per_image", "none"))

@@ -59,18 +59,10 @@ import numpy as np
 from rich.progress import track
 
 from skydodge.perception import PerceptionError
+from skydodge.perception.blobs import SIZE_BANDS, Truth, clear_of_margin, detecting_blob, find_blobs
 from skydodge.perception.saliency import SaliencyMethod
 from skydodge.perception.saliency.data import SaliencyDataset, Sample
-from skydodge.perception.saliency.metrics import (
-    BANDS_FROM_10PX,
-    SIZE_BANDS,
-    FrameScore,
-    Truth,
-    clear_of_margin,
-    detecting_blob,
-    find_blobs,
-    score_frame,
-)
+from skydodge.perception.saliency.metrics import BANDS_FROM_10PX, FrameScore, score_frame
 
 if TYPE_CHECKING:
     from skydodge.perception.saliency.size import SizeCalibration

@@ -13,13 +13,9 @@ blob rules, should not pay.
 Detection metrics judge what the rest of the pipeline will use — one blob, its centroid and its
 pixel count ``O`` — from the map alone:
 
-1. *Blobs.* The map is thresholded at ``max(0.5, min(2·mean, 1))``: twice the mean is the
-   adaptive threshold of the SOD literature, and the floor of 0.5 keeps a faint background
-   response (a map of empty sky, or of a target a few pixels big, has a mean near zero) from
-   turning into blobs. The 8-connected components above it whose peak reaches
-   ``obstacle.CONFIRM_PEAK`` are the blobs (hysteresis: the low threshold draws a blob, the
-   high one confirms it; the level was chosen on validation data, ``perception/obstacle.py``).
-   Every method is scored by this one rule.
+1. *Blobs*, by the one blob rule of ``perception/blobs.py``: the components of the map above
+   ``max(0.5, min(2·mean, 1))`` whose peak reaches ``CONFIRM_PEAK``. Every method is scored by
+   this one rule, the rule the runtime extractor uses.
 2. *The chosen blob* is the strongest: highest peak, then largest saliency mass. Its centroid
    is saliency-weighted; its ``O`` is its pixel count, read through the detector's size
    calibration where it has one (``size.py``), as the tracker reads it.
@@ -50,86 +46,19 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from skydodge.perception import PerceptionError
-from skydodge.perception.obstacle import CONFIRM_PEAK, label_blobs
+from skydodge.perception.blobs import (
+    CONFIRM_PEAK,
+    SIZE_BANDS,
+    Truth,
+    detecting_blob,
+    find_blobs,
+)
 
 if TYPE_CHECKING:
     from skydodge.perception.saliency.size import SizeCalibration
 
-GROW_PX = 3
-SIZE_BANDS = ("<10", "10-100", ">100")  # O < 10, 10 ≤ O ≤ 100, O > 100 (pixels)
 BANDS_FROM_10PX = SIZE_BANDS[1:]  # the targets of ≥ 10 px, which the Pd bar is set on
 PAIRED_GROUPS = {"all": SIZE_BANDS, ">=10": BANDS_FROM_10PX}
-
-
-def size_band(pixels: int) -> str:
-    """The entry of :data:`SIZE_BANDS` of a target of ``pixels``."""
-    return "<10" if pixels < 10 else "10-100" if pixels <= 100 else ">100"
-
-
-@dataclass(frozen=True)
-class Blob:
-    """A connected region of the thresholded map. ``x, y``: saliency-weighted centroid in
-    pixels (x right, y down, from the top-left corner of the image, pixel centres at i + ½)."""
-
-    x: float
-    y: float
-    pixels: int
-    peak: float
-    mass: float
-
-
-@dataclass(frozen=True)
-class Truth:
-    """The obstacle of a mask: pixel count, box ``(x0, y0, x1, y1)`` as ``mask[y0:y1, x0:x1]``,
-    centroid in the same coordinates as :class:`Blob`."""
-
-    pixels: int
-    box: tuple[int, int, int, int]
-    x: float
-    y: float
-
-    @classmethod
-    def of(cls, mask: np.ndarray) -> Truth | None:
-        rows, cols = np.nonzero(mask)
-        if not len(rows):
-            return None
-        box = (int(cols.min()), int(rows.min()), int(cols.max()) + 1, int(rows.max()) + 1)
-        return cls(len(rows), box, float(cols.mean()) + 0.5, float(rows.mean()) + 0.5)
-
-    def contains(self, x: float, y: float, grow: float = GROW_PX) -> bool:
-        x0, y0, x1, y1 = self.box
-        return x0 - grow <= x <= x1 + grow and y0 - grow <= y <= y1 + grow
-
-    @property
-    def band(self) -> str:
-        """Its entry of :data:`SIZE_BANDS`."""
-        return size_band(self.pixels)
-
-
-def clear_of_margin(box: tuple[int, int, int, int], shape: tuple[int, int]) -> bool:
-    """Does the box ``(x0, y0, x1, y1)`` (as :attr:`Truth.box`) leave a pixel between it and
-    every margin of an image of ``shape`` (height, width), so that nothing of it is cut?"""
-    x0, y0, x1, y1 = box
-    height, width = shape
-    return x0 > 0 and y0 > 0 and x1 < width and y1 < height
-
-
-def find_blobs(saliency: np.ndarray, confirm_peak: float = CONFIRM_PEAK) -> list[Blob]:
-    """The blobs of a map (module doc), strongest first: the runtime extractor's blobs
-    (``perception/obstacle.py``), so the evaluation scores what the tracker is given."""
-    blobs = label_blobs(saliency, confirm_peak)
-    return [
-        Blob(float(x), float(y), int(n), float(p), float(m))
-        for x, y, n, p, m in zip(
-            blobs.x, blobs.y, blobs.pixels, blobs.peak, blobs.mass, strict=True
-        )
-    ]
-
-
-def detecting_blob(blobs: list[Blob], truth: Truth) -> Blob | None:
-    """The blob that detects the target (module doc): the strongest, if its centroid lies in
-    the target's box grown by :data:`GROW_PX`; None if there is none or it lies elsewhere."""
-    return blobs[0] if blobs and truth.contains(blobs[0].x, blobs[0].y) else None
 
 
 @dataclass(frozen=True)

@@ -37,12 +37,7 @@ import numpy as np
 
 from skydodge.config import atomic_write_text, file_sha256
 from skydodge.perception import PerceptionError
-from skydodge.perception.saliency.metrics import (
-    Truth,
-    clear_of_margin,
-    detecting_blob,
-    find_blobs,
-)
+from skydodge.perception.blobs import Truth, clear_of_margin, detecting_blob, find_blobs
 
 FORMAT = "skydodge-size-calibration/1"
 PAIRS_PER_KNOT = 60
