@@ -58,7 +58,8 @@ def test_spec_from_cpa_passes_at_the_designed_miss(relative_heading):
     assert t == pytest.approx(20.0) and miss == pytest.approx(35.0)
     assert spec.intruder.altitude_m == pytest.approx(spec.ownship.altitude_m - 8.0)
     assert spec.duration_s > cpa.time_s
-    assert spec.nmac_unequipped
+    # 35 m is inside an aircraft's NMAC, and clear of a multirotor's small one (volumes.py)
+    assert spec.nmac_unequipped == (speed == 40.0)
 
 
 def test_parallel_equal_speed_flight_has_no_cpa():

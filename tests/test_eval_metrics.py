@@ -1,21 +1,31 @@
 import numpy as np
 import pytest
 
-from skydodge.eval.metrics import EncounterResult, summarise
+from skydodge.eval.metrics import EncounterResult, bootstrap_ratio, summarise
 from skydodge.eval.runner import RunConfig, run_suite
 from skydodge.pipeline import AgentSpec
 from skydodge.sim.encounters import (
     CPA,
-    NMAC_HORIZONTAL_M,
-    NMAC_VERTICAL_M,
     EncounterSuite,
     OwnshipInit,
     spec_from_cpa,
 )
 from skydodge.sim.intruders import IntruderKind
+from skydodge.sim.volumes import MANNED_NMAC
 
 
-def record(index, outcome, unequipped_nmac, miss, deviation=0.0):
+def record(
+    index,
+    outcome,
+    unequipped_nmac,
+    miss,
+    deviation=0.0,
+    lowc=None,
+    lowc_unequipped=None,
+    tracked_s=0.0,
+    reaches_alert=False,
+    false_tracks=0,
+):
     failed = outcome in ("nmac", "collision")
     return EncounterResult(
         index=index,
@@ -24,6 +34,7 @@ def record(index, outcome, unequipped_nmac, miss, deviation=0.0):
         geometry="head_on",
         outcome=outcome,
         nmac=failed,
+        lowc=failed if lowc is None else lowc,
         collision=outcome == "collision",
         min_horizontal_m=miss,
         min_vertical_m=0.0,
@@ -33,7 +44,11 @@ def record(index, outcome, unequipped_nmac, miss, deviation=0.0):
         manoeuvre_onset_s=None,
         path_deviation_m=deviation,
         duration_s=30.0,
+        tracked_before_alert_s=tracked_s,
+        reaches_alert=reaches_alert,
+        false_tracks=false_tracks,
         nmac_unequipped=unequipped_nmac,
+        lowc_unequipped=unequipped_nmac if lowc_unequipped is None else lowc_unequipped,
         min_separation_unequipped_m=10.0 if unequipped_nmac else 300.0,
     )
 
@@ -59,11 +74,49 @@ def test_figures_of_hand_made_records_with_known_nmacs():
     assert figures["miss_median_m"] == 160.0  # over the colliding encounters: 10, 20, 300, 400
     assert figures["miss_p05_m"] == pytest.approx(10.0 + 0.05 * 3 * 10.0)
     assert figures["deviation_mean_m"] == 6.0
-    assert figures["by_intruder"]["bird"] == {
-        "encounters": 5,
-        "nmac_rate": 1 / 2,  # e1 collided, e3 did not
-        "induced_nmac_rate": 0.0,
-    }
+    bird = figures["by_class"]["bird"]
+    assert (bird["encounters"], bird["colliding"]) == (5, 2)
+    assert bird["nmac_rate"] == 1 / 2  # e1 collided, e3 did not
+    assert bird["induced_nmac_rate"] == 0.0 and bird["risk_ratio"] == 1 / 2
+    lo, hi = bird["risk_ratio_ci95"]
+    assert 0.0 <= lo <= 1 / 2 <= hi <= 1.0
+
+
+def test_the_detection_rate_counts_a_track_held_3_s_before_the_alert_range():
+    results = [
+        record(0, "goal", True, 300.0, tracked_s=3.0, reaches_alert=True),  # exactly 3 s: in
+        record(1, "goal", True, 300.0, tracked_s=2.9, reaches_alert=True),
+        record(2, "goal", True, 300.0, tracked_s=9.0, reaches_alert=False),  # not counted
+        record(3, "goal", True, 300.0, tracked_s=8.0, reaches_alert=True, false_tracks=2),
+    ]
+    figures = summarise(results)
+    assert (figures["edr"], figures["edr_encounters"]) == (2 / 3, 3)
+    assert figures["false_tracks_per_hour"] == pytest.approx(2 / (4 * 30.0 / 3600))
+
+
+def test_the_loss_of_well_clear_ratio_is_the_risk_ratio_of_the_larger_volume():
+    results = [
+        record(0, "goal", True, 300.0, lowc=True),  # clear of the NMAC, not of well clear
+        record(2, "goal", False, 500.0, lowc=False, lowc_unequipped=True),
+        record(4, "goal", False, 500.0, lowc=False, lowc_unequipped=False),
+    ]
+    figures = summarise(results)
+    assert figures["lowc_ratio"] == 1 / 2 and figures["risk_ratio"] == 0.0
+    assert figures["by_class"]["fixed_wing"]["lowc_ratio"] == 1 / 2
+
+
+def test_the_bootstrap_interval_holds_the_true_ratio_as_often_as_it_says():
+    """Synthetic samples with a known risk ratio (P(NMAC | equipped) = 0.1 of the colliding
+    encounters, 0.02 induced on the safe ones, half colliding: true ratio 0.12): the 95%
+    interval holds it in about 95% of the samples."""
+    rng = np.random.default_rng(4)
+    held = 0
+    for _ in range(200):
+        colliding = rng.random(400) < 0.5
+        nmac = np.where(colliding, rng.random(400) < 0.1, rng.random(400) < 0.02)
+        lo, hi = bootstrap_ratio(nmac, colliding, resamples=500, seed=int(rng.integers(1 << 30)))
+        held += lo <= 0.12 <= hi
+    assert 0.88 <= held / 200 <= 0.99
 
 
 def test_empty_denominators_are_none_not_zero():
@@ -96,7 +149,9 @@ def straight_suite():
 def test_unequipped_trajectories_have_exactly_the_designed_misses(straight_suite):
     results = run_suite(straight_suite, RunConfig(agent=AgentSpec(name="none"))).results
     for result, (horizontal, vertical) in zip(results, DESIGNED, strict=True):
-        known_nmac = horizontal < NMAC_HORIZONTAL_M and abs(vertical) < NMAC_VERTICAL_M
+        known_nmac = (
+            horizontal < MANNED_NMAC.horizontal_m and abs(vertical) < MANNED_NMAC.vertical_m
+        )
         assert result.nmac == result.nmac_unequipped == known_nmac
         assert result.min_horizontal_m == pytest.approx(horizontal, abs=1e-6)
         assert result.min_vertical_m == pytest.approx(abs(vertical), abs=1e-6)

@@ -157,6 +157,9 @@ class FrameRecorder:
     def timings(self):
         return {"detector": 0.0, "tracker": 0.0}
 
+    def track_ids(self):
+        return np.full(len(self.frames[-1]), -1)  # it never confirms a track
+
 
 def test_vision_agents_get_frames_with_each_encounters_own_noise():
     cpa = CPA(time_s=2.0, horizontal_miss_m=30.0, vertical_miss_m=0.0, relative_heading_deg=180)
@@ -194,9 +197,13 @@ class FixedTrack(FrameRecorder):
         self.uv = uv
 
     def observe(self, frames, attitude, active):
+        self.num = len(frames)
         observation = np.zeros((len(frames), 9), np.float32)
         observation[:, :2], observation[:, 6] = self.uv, 1.0
         return observation
+
+    def track_ids(self):
+        return np.zeros(self.num, int)  # one confirmed track, held from the first frame
 
 
 def test_first_detection_is_a_track_on_the_obstacle_not_on_clutter():
@@ -206,12 +213,14 @@ def test_first_detection_is_a_track_on_the_obstacle_not_on_clutter():
     config = EnvConfig(terminate_on_nmac=False)
     renderer = Renderer(PinholeCamera(config.camera), config.render, config.scenery_seed)
 
-    def first_detection(uv):
+    def flown(uv):
         agent = VisionAgent(FixedTrack(uv), Unequipped(), 10.0)
-        return fly(agent, [spec], [encounter_seeds(0, 0)], config, renderer).first_detection[0]
+        return fly(agent, [spec], [encounter_seeds(0, 0)], config, renderer)
 
-    assert first_detection((0.0, 0.0)) == 0.0  # on the obstacle at once
-    assert np.isnan(first_detection((0.8, 0.8)))  # a track in the corner is never the obstacle
+    on, off = flown((0.0, 0.0)), flown((0.8, 0.8))
+    assert on.first_detection[0] == 0.0 and on.false_tracks[0] == 0  # on the obstacle at once
+    assert np.isnan(off.first_detection[0])  # a track in the corner is never the obstacle
+    assert off.false_tracks[0] == 1  # and it is one false track, counted once
 
 
 def test_eval_command_writes_the_figures_and_resumes(tmp_path):

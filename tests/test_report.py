@@ -58,6 +58,7 @@ def record(index: int, agent: str, colliding: bool) -> EncounterResult:
         geometry=("head_on", "crossing_left")[index // 2 % 2],
         outcome="nmac" if nmac else "goal",
         nmac=nmac,
+        lowc=nmac,
         collision=False,
         min_horizontal_m=miss,
         min_vertical_m=5.0,
@@ -67,7 +68,11 @@ def record(index: int, agent: str, colliding: bool) -> EncounterResult:
         manoeuvre_onset_s=None,
         path_deviation_m=0.0 if agent == "none" else 100.0,
         duration_s=30.0,
+        tracked_before_alert_s=5.0,
+        reaches_alert=colliding,
+        false_tracks=0,
         nmac_unequipped=colliding,
+        lowc_unequipped=colliding,
         min_separation_unequipped_m=50.0 if colliding else 400.0,
     )
 
@@ -127,7 +132,7 @@ def results(tmp_path):
     write_safety(root / "safety", "geometric")
     write_safety(root / "safety", "none")
     seen = {"range_median_m": 321.4, "before_nmac": 0.99, "lead_median_s": 3.456}
-    sight = {"suite": "mc", "by_intruder": {"fixed_wing": {"colliding": 10, "px_4": seen}}}
+    sight = {"suite": "mc", "by_class": {"fixed_wing": {"colliding": 10, "px_4": seen}}}
     (root / "sight" / "mc.json").write_text(json.dumps(sight))
     bench = {"pipeline_hz": 123.456, "stage_ms": {"render": 4.5}, "agent": "oracle"}
     (root / "bench" / "pipeline.json").write_text(json.dumps(bench))
@@ -192,7 +197,7 @@ def test_figures_are_png_files_and_the_html_page_embeds_them(results, tmp_path):
     assert (out / "learning_curves.png").read_bytes() == PNG + b"stand-in"  # copied as is
     page = (out / "report.html").read_text()
     assert page.startswith("<!DOCTYPE html>") and "<style>" in page
-    assert page.count("<table") == 6  # detector, tracking, learning, safety, sight, bench
+    assert page.count("<table") == 7  # detector, tracking, learning, safety, by class, sight, bench
     assert 'src="detector_curves.png"' in page and 'src="learning_curves.png"' in page
 
 

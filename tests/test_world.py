@@ -5,7 +5,6 @@ from skydodge.geometry import body_to_world
 from skydodge.sim.camera import CameraConfig, PinholeCamera
 from skydodge.sim.encounters import (
     CPA,
-    NMAC_HORIZONTAL_M,
     GeneratorConfig,
     OwnshipInit,
     generate_suite,
@@ -13,6 +12,7 @@ from skydodge.sim.encounters import (
 )
 from skydodge.sim.intruders import CATALOGUE, IntruderKind
 from skydodge.sim.shapes import projected_area
+from skydodge.sim.volumes import MANNED_NMAC
 from skydodge.sim.world import EncounterWorld, segment_closest
 
 
@@ -80,7 +80,7 @@ def test_obstacle_state_matches_projection_and_area():
 def test_receding_intruder_leaves_the_image_and_nmac_needs_both_separations():
     cpa = CPA(
         time_s=10.0,
-        horizontal_miss_m=NMAC_HORIZONTAL_M - 20,
+        horizontal_miss_m=MANNED_NMAC.horizontal_m - 20,
         vertical_miss_m=40.0,
         relative_heading_deg=180.0,
     )

@@ -95,6 +95,8 @@ class Decision:
     uv: np.ndarray | None = None  # (N, 2) where, as (ū, v̄) of Avoid-v0; None: the true one
     engaged: np.ndarray | None = None  # (N,) bool: its policy flies (control/engage.py);
     # None: an agent that does not wait for a collision course
+    track_id: np.ndarray | None = None  # (N,) int: its confirmed obstacle track, −1 for none;
+    # None: an agent that sees the truth and has no tracks
 
 
 class Agent(Protocol):
@@ -188,6 +190,9 @@ class Observer(Protocol):
     def timings(self) -> dict[str, float]:
         """Seconds per stage (``"detector"``, ``"tracker"``) since :meth:`reset`."""
 
+    def track_ids(self) -> np.ndarray:
+        """(N,) int: the confirmed obstacle track of each encounter now, −1 for none."""
+
 
 class VisionAgent:
     """The closed loop through the camera: an :class:`Observer` (detector + tracker) estimates
@@ -215,7 +220,11 @@ class VisionAgent:
         estimate = self.observer.observe(sensed.frames, sensed.attitude, active)
         decision = self.policy.act(Sensed(sensed.attitude, state=estimate))
         return Decision(
-            decision.action, decision.detected, uv=estimate[:, :2], engaged=decision.engaged
+            decision.action,
+            decision.detected,
+            uv=estimate[:, :2],
+            engaged=decision.engaged,
+            track_id=self.observer.track_ids(),
         )
 
     def timings(self) -> dict[str, float]:
@@ -261,6 +270,10 @@ class CameraObserver:
 
     def timings(self) -> dict[str, float]:
         return dict(self._seconds)
+
+    def track_ids(self) -> np.ndarray:
+        tracker = self.tracked.tracker
+        return np.where(tracker.confirmed, tracker.track_id, -1)
 
 
 class AgentSpec(StrictModel):

@@ -21,13 +21,19 @@ Randomness
 
 The outcomes (:class:`Flight`, arrays over the encounters)
     ``outcome`` (``collision``, ``nmac``, ``goal`` or ``clear``), ``nmac`` (collisions count as
-    NMACs), ``collision``, the minimum horizontal, vertical and 3-D separations (continuous
-    time, ``sim/world.py``), ``goal``, the episode's return, its duration, the first frame at
-    which the agent sees *the obstacle* (:func:`sees_the_obstacle`: a vision agent's track on a
-    patch of ground is not a detection) and the range then, the first frame its policy was
-    engaged (``control/engage.py``) and the range then, the onset of its first manoeuvre (a
-    heading command :data:`MANOEUVRE_DEG` or more off the mission) and the largest
-    cross-track deviation from the mission line.
+    NMACs), ``lowc`` (a loss of well clear), ``collision``, each against the intruder class's
+    volumes (``sim/volumes.py``), the minimum horizontal, vertical and 3-D separations
+    (continuous time, ``sim/world.py``), ``goal``, the episode's return, its duration, the
+    first frame at which the agent sees *the obstacle* (:func:`sees_the_obstacle`: a vision
+    agent's track on a patch of ground is not a detection) and the range then, the first frame
+    its policy was engaged (``control/engage.py``) and the range then, the onset of its first
+    manoeuvre (a heading command :data:`MANOEUVRE_DEG` or more off the mission), the largest
+    cross-track deviation from the mission line, and what the field's detection figures need:
+    the longest the agent had seen the obstacle without a break before the range first fell to
+    the class's alert range (``tracked_before_alert``, the encounter detection rate's input),
+    whether the range fell to 1.1 times the alert range at all (``reaches_alert``: the
+    encounters the rate counts, as the Airborne Object Tracking challenge does), and the
+    confirmed tracks that were not on the obstacle when confirmed (``false_tracks``).
 
 The per-frame hook
     ``on_frame`` sees each encounter's every frame as a :class:`Frame`: what the simulator knows
@@ -91,6 +97,7 @@ class Flight:
     outcome: list[str]
     goal: np.ndarray
     nmac: np.ndarray
+    lowc: np.ndarray
     collision: np.ndarray
     min_horizontal: np.ndarray
     min_vertical: np.ndarray
@@ -103,6 +110,9 @@ class Flight:
     engaged_range: np.ndarray
     manoeuvre_onset: np.ndarray
     path_deviation: np.ndarray
+    tracked_before_alert: np.ndarray  # s
+    reaches_alert: np.ndarray
+    false_tracks: np.ndarray  # int
     stage_s: dict[str, float]
     encounter_frames: int  # frames the agent answered, summed over the encounters
 
@@ -196,7 +206,13 @@ class _Outcomes:
         heading = world.mission_heading
         self.across = np.column_stack([-np.sin(heading), np.cos(heading)])
         self.done, self.just_ended, self.goal = np.zeros((3, num), bool)
-        self.nmac, self.collision = np.zeros((2, num), bool)
+        self.nmac, self.lowc, self.collision = np.zeros((3, num), bool)
+        kinds = [spec.intruder.kind for spec in world.specs]
+        self.alert_range = np.array([world.volumes.of(kind).alert_range_m for kind in kinds])
+        self.alerted, self.reaches_alert = np.zeros((2, num), bool)
+        self.seen_run, self.tracked_before_alert = np.zeros((2, num))
+        self.false_tracks = np.zeros(num, int)
+        self.counted_tracks: list[set[int]] = [set() for _ in range(num)]
         self.first_detection, self.first_range = np.full((2, num), np.nan)
         self.engaged, self.engaged_range, self.onset = np.full((3, num), np.nan)
         self.deviation, self.duration, self.returns = np.zeros((3, num))
@@ -207,11 +223,32 @@ class _Outcomes:
         world, flying = self.world, ~self.done
         seen = sees_the_obstacle(decision, world.obstacle, self.config) & flying
         self._first(seen, self.first_detection, self.first_range)
+        self._track_before_alert(seen, flying)
+        if decision.track_id is not None:
+            self._count_false_tracks(decision.track_id, seen, flying)
         if decision.engaged is not None:
             self._first(decision.engaged & flying, self.engaged, self.engaged_range)
         heading_change = np.abs(np.clip(decision.action[:, 0], -1, 1))
         turning = (heading_change * self.config.max_heading_change_deg >= MANOEUVRE_DEG) & flying
         self.onset[turning & np.isnan(self.onset)] = world.time[turning & np.isnan(self.onset)]
+
+    def _track_before_alert(self, seen: np.ndarray, flying: np.ndarray) -> None:
+        """The longest unbroken run of frames with the obstacle seen, up to the alert range."""
+        world = self.world
+        self.seen_run = np.where(seen, self.seen_run + self.config.dt, 0.0)
+        before = flying & ~self.alerted
+        self.tracked_before_alert[before] = np.maximum(
+            self.tracked_before_alert[before], self.seen_run[before]
+        )
+        self.alerted |= flying & (world.obstacle.range_m <= self.alert_range)
+        self.reaches_alert |= flying & (world.obstacle.range_m <= 1.1 * self.alert_range)
+
+    def _count_false_tracks(self, track_id: np.ndarray, seen: np.ndarray, flying) -> None:
+        """A track counts once, when first seen confirmed: false if not on the obstacle then."""
+        for row in np.flatnonzero(flying & (track_id >= 0)):
+            if int(track_id[row]) not in self.counted_tracks[row]:
+                self.counted_tracks[row].add(int(track_id[row]))
+                self.false_tracks[row] += not seen[row]
 
     def _first(self, now: np.ndarray, when: np.ndarray, at_range: np.ndarray) -> None:
         first = now & np.isnan(when)
@@ -227,6 +264,7 @@ class _Outcomes:
         ended = (terminated | truncated) & ~done
         self.goal[ended], self.duration[ended] = reached[ended], world.time[ended]
         self.nmac[ended], self.collision[ended] = world.nmac[ended], world.collision[ended]
+        self.lowc[ended] = world.lowc[ended]
         self.minima["horizontal"][ended] = world.min_horizontal[ended]
         self.minima["vertical"][ended] = world.min_vertical[ended]
         self.minima["separation"][ended] = world.min_separation[ended]
@@ -242,6 +280,7 @@ class _Outcomes:
             outcome=outcome.tolist(),
             goal=goal,
             nmac=nmac | collision,
+            lowc=self.lowc,
             collision=collision,
             min_horizontal=self.minima["horizontal"],
             min_vertical=self.minima["vertical"],
@@ -254,6 +293,9 @@ class _Outcomes:
             engaged_range=self.engaged_range,
             manoeuvre_onset=self.onset,
             path_deviation=self.deviation,
+            tracked_before_alert=self.tracked_before_alert,
+            reaches_alert=self.reaches_alert,
+            false_tracks=self.false_tracks,
             stage_s=stage_s,
             encounter_frames=encounter_frames,
         )

@@ -56,6 +56,7 @@ from skydodge.sim.encounters import (
 )
 from skydodge.sim.ownship import AirframeConfig, KinematicOwnship, OwnshipModel
 from skydodge.sim.render import RenderConfig, Renderer
+from skydodge.sim.volumes import ProtectionVolumes
 from skydodge.sim.world import EncounterWorld
 
 RATE_LIMIT = 3.0
@@ -96,6 +97,10 @@ class EnvConfig(StrictModel):
     render: RenderConfig = Field(default_factory=RenderConfig)
     reward: RewardConfig = Field(default_factory=RewardConfig)
     generator: GeneratorConfig = Field(default_factory=GeneratorConfig)
+    volumes: ProtectionVolumes = Field(
+        default_factory=ProtectionVolumes,
+        description="what an NMAC, a loss of well clear and a collision are, per intruder class",
+    )
 
     @property
     def dt(self) -> float:
@@ -141,7 +146,7 @@ class AvoidTask:
         self.config = config
         self.num = num
         self.camera = PinholeCamera(config.camera)
-        self.world = EncounterWorld(self.camera, make_ownship(config), config.dt)
+        self.world = EncounterWorld(self.camera, make_ownship(config), config.dt, config.volumes)
         self.suite: EncounterSuite | None = resolve_suite(config.suite) if config.suite else None
         self._log_image_size = np.log1p(config.camera.width * config.camera.height)
         self._inverse_half_size = 2.0 / np.array([config.camera.width, config.camera.height])

@@ -5,15 +5,32 @@ reference, in the same batch. An encounter is *colliding* when its unequipped fl
 and *safe* otherwise, so both sets come from the flights themselves, manoeuvring intruders
 included, not from the geometry the encounter was drawn from.
 
-Figures (:func:`summarise`, JSON keys)
+Every encounter is judged against its own intruder class's volumes (``sim/volumes.py``): the
+manned NMAC and well clear against aircraft, the small NMAC against drones and birds.
+
+Figures (:func:`summarise`, JSON keys), over all encounters and for each class (``by_class``)
 
 ``nmac_rate``
     NMACs (collisions included) over the colliding encounters.
-``risk_ratio``
+``risk_ratio``, ``risk_ratio_ci95``
     ``P(NMAC | equipped) / P(NMAC | unequipped)`` over the same encounters, all of them: the
-    field's figure, in which an NMAC the agent causes in a safe encounter counts against it.
+    field's figure, in which an NMAC the agent causes in a safe encounter counts against it;
+    with its 95% interval, the percentile bootstrap over encounters (:func:`bootstrap_ratio`:
+    the encounters are drawn again with replacement, equipped and unequipped flights together,
+    so the interval carries their correlation, which a ratio-of-binomials formula would
+    ignore; :data:`BOOTSTRAP_RESAMPLES` resamples from a fixed seed, so it is reproducible).
+``lowc_ratio``
+    The same ratio for a loss of well clear, where the class has a well clear (aircraft).
 ``induced_nmac_rate``
     NMACs over the safe encounters: the ones the agent caused.
+``edr``
+    The encounter detection rate of the Airborne Object Tracking challenge: of the encounters
+    whose range falls to 1.1 times the class's alert range, the share in which the agent saw
+    the obstacle without a break for at least :data:`EDR_TRACK_S` before the range first fell
+    to the alert range (300 m against aircraft; ``volumes.py`` for drones and birds).
+``false_tracks_per_hour``
+    Confirmed tracks that were not on the obstacle when confirmed, per hour flown (agents
+    that see the truth have none).
 ``success_rate``
     The goal reached (the obstacle has left the image at its margin and the range is opening)
     with no NMAC, over all encounters.
@@ -36,6 +53,10 @@ import numpy as np
 
 from skydodge.config import StrictModel
 
+EDR_TRACK_S = 3.0  # how long an encounter must be tracked before the alert range
+BOOTSTRAP_RESAMPLES = 2000
+BOOTSTRAP_SEED = 95
+
 Outcome = Literal["goal", "clear", "nmac", "collision"]
 
 
@@ -52,7 +73,8 @@ class EncounterResult(StrictModel):
     intruder: str
     geometry: str
     outcome: Outcome
-    nmac: bool
+    nmac: bool  # against its class's NMAC (sim/volumes.py)
+    lowc: bool  # a loss of its class's well clear (False where the class has none)
     collision: bool
     min_horizontal_m: float
     min_vertical_m: float
@@ -62,7 +84,11 @@ class EncounterResult(StrictModel):
     manoeuvre_onset_s: float | None  # first command ≥ 5° off the mission heading
     path_deviation_m: float  # largest cross-track distance from the mission track
     duration_s: float  # when the encounter ended (goal, or its scheduled end)
+    tracked_before_alert_s: float  # longest unbroken sight of the obstacle before alert range
+    reaches_alert: bool  # the range fell to 1.1 × the class's alert range
+    false_tracks: int  # confirmed tracks not on the obstacle when confirmed
     nmac_unequipped: bool  # the reference flight, straight on, in the same batch
+    lowc_unequipped: bool
     min_separation_unequipped_m: float
 
     @property
@@ -78,23 +104,67 @@ def percentile(values: np.ndarray, q: float) -> float | None:
     return float(np.percentile(values, q)) if len(values) else None
 
 
+def ratio(equipped: np.ndarray, unequipped: np.ndarray) -> float | None:
+    """``P(event | equipped) / P(event | unequipped)`` over the same encounters."""
+    return float(equipped.sum() / unequipped.sum()) if unequipped.sum() else None
+
+
+def bootstrap_ratio(
+    equipped: np.ndarray,
+    unequipped: np.ndarray,
+    resamples: int = BOOTSTRAP_RESAMPLES,
+    seed: int = BOOTSTRAP_SEED,
+) -> list[float] | None:
+    """The 95% percentile-bootstrap interval of :func:`ratio` (module docstring); None without
+    an unequipped event to divide by."""
+    count = len(equipped)
+    if not count or not unequipped.sum():
+        return None
+    rng = np.random.default_rng(seed)
+    draws = rng.integers(0, count, size=(resamples, count))
+    below = unequipped[draws].sum(axis=1)
+    ratios = equipped[draws].sum(axis=1) / np.maximum(below, 1)
+    ratios = ratios[below > 0]  # a resample without a colliding encounter has no ratio
+    return [float(np.percentile(ratios, 2.5)), float(np.percentile(ratios, 97.5))]
+
+
+def safety(results: Sequence[EncounterResult]) -> dict:
+    """The field's figures (module docstring) of ``results``. A class without a well clear
+    never loses it, so its LoWC ratio has nothing to divide by and is None."""
+    nmac = np.array([r.nmac for r in results], bool)
+    reference = np.array([r.nmac_unequipped for r in results], bool)
+    lowc = np.array([r.lowc for r in results], bool)
+    lowc_reference = np.array([r.lowc_unequipped for r in results], bool)
+    counted = np.array([r.reaches_alert for r in results], bool)
+    detected = np.array([r.tracked_before_alert_s >= EDR_TRACK_S - 1e-9 for r in results], bool)
+    hours = sum(r.duration_s for r in results) / 3600.0
+    return {
+        "encounters": len(results),
+        "colliding": int(reference.sum()),
+        "nmac_rate": rate(nmac[reference]),
+        "risk_ratio": ratio(nmac, reference),
+        "risk_ratio_ci95": bootstrap_ratio(nmac, reference),
+        "lowc_ratio": ratio(lowc, lowc_reference),
+        "induced_nmac_rate": rate(nmac[~reference]),
+        "edr": rate(detected[counted]),
+        "edr_encounters": int(counted.sum()),
+        "false_tracks_per_hour": sum(r.false_tracks for r in results) / hours if hours else None,
+    }
+
+
 def summarise(results: Sequence[EncounterResult]) -> dict:
-    """The figures of the module docstring, with the counts behind them and a breakdown by
-    intruder type."""
+    """The figures of the module docstring, with the counts behind them, over all encounters
+    and for each intruder class."""
     nmac = np.array([r.nmac for r in results], bool)
     reference = np.array([r.nmac_unequipped for r in results], bool)
     miss = np.array([r.min_separation_m for r in results], float)
-    kinds = np.array([r.intruder for r in results])
+    kinds = sorted({r.intruder for r in results})
     unequipped_nmacs = int(reference.sum())
     ranges = [r.first_detection_range_m for r in results if r.first_detection_range_m is not None]
     return {
-        "encounters": len(results),
-        "colliding": unequipped_nmacs,
+        **safety(results),
         "safe": len(results) - unequipped_nmacs,
         "nmacs": int(nmac.sum()),
-        "nmac_rate": rate(nmac[reference]),
-        "risk_ratio": float(nmac.sum() / unequipped_nmacs) if unequipped_nmacs else None,
-        "induced_nmac_rate": rate(nmac[~reference]),
         "success_rate": rate(np.array([r.success for r in results], bool)),
         "miss_p05_m": percentile(miss[reference], 5),
         "miss_median_m": percentile(miss[reference], 50),
@@ -102,12 +172,5 @@ def summarise(results: Sequence[EncounterResult]) -> dict:
         if results
         else None,
         "detection_range_median_m": percentile(np.array(ranges), 50),
-        "by_intruder": {
-            kind: {
-                "encounters": int((kinds == kind).sum()),
-                "nmac_rate": rate(nmac[reference & (kinds == kind)]),
-                "induced_nmac_rate": rate(nmac[~reference & (kinds == kind)]),
-            }
-            for kind in sorted(set(kinds.tolist()))
-        },
+        "by_class": {kind: safety([r for r in results if r.intruder == kind]) for kind in kinds},
     }

@@ -351,6 +351,12 @@ def safety_section(results: Path, out: Path) -> Section:
     for suite, runs in suites.items():
         rows = [safety_row(path, summary) for path, summary in runs]
         parts.append(f"### Suite `{suite}`\n\n{markdown_table(SAFETY_HEADER, rows)}")
+        by_class = [row for path, summary in runs for row in class_rows(path, summary)]
+        if by_class:
+            parts.append(
+                "Each intruder class against its own volumes (`sim/volumes.py`):\n\n"
+                + markdown_table(CLASS_HEADER, by_class)
+            )
         records: dict[str, list[EncounterResult]] = {}
         agents = [summary["agent"] for _, summary in runs]
         for path, summary in runs:
@@ -387,6 +393,41 @@ def safety_row(path: Path, summary: dict) -> list[str]:
             fmt(summary.get("deviation_mean_m"), "m"),
             f"`{path.name}`",
         ]
+
+
+CLASS_HEADER = [
+    "agent",
+    "class",
+    "encounters (colliding)",
+    "risk ratio [95% interval]",
+    "LoWC ratio",
+    "induced NMAC rate",
+    "EDR (encounters)",
+    "false tracks / h",
+]
+
+
+def class_rows(path: Path, summary: dict) -> list[list[str]]:
+    """A row per intruder class of one summary (none for a summary made before the classes
+    had volumes of their own)."""
+    rows = []
+    with reading([path], "a `skydodge eval` summary"):
+        for kind, row in summary.get("by_class", {}).items():
+            interval = row.get("risk_ratio_ci95")
+            ci = f" [{interval[0]:.3f}, {interval[1]:.3f}]" if interval else ""
+            rows.append(
+                [
+                    str(summary["agent"]),
+                    kind,
+                    f"{row['encounters']} ({row['colliding']})",
+                    fmt(row.get("risk_ratio"), "ratio") + ci,
+                    fmt(row.get("lowc_ratio"), "ratio"),
+                    fmt(row.get("induced_nmac_rate"), "pct"),
+                    f"{fmt(row.get('edr'), 'pct')} ({row.get('edr_encounters', NONE)})",
+                    fmt(row.get("false_tracks_per_hour"), "num"),
+                ]
+            )
+    return rows
 
 
 def records_path(path: Path, summary: dict) -> Path | None:
@@ -488,7 +529,7 @@ def plot_miss_histogram(records: dict[str, list[EncounterResult]], path: Path, s
     100 ft is a vertical distance, not a cut on this axis)."""
     import numpy as np
 
-    from skydodge.sim.encounters import NMAC_HORIZONTAL_M
+    from skydodge.sim.volumes import MANNED_NMAC
 
     plt = _pyplot()
     misses = {
@@ -496,11 +537,13 @@ def plot_miss_histogram(records: dict[str, list[EncounterResult]], path: Path, s
         for agent, rows in records.items()
     }
     every = [miss for values in misses.values() for miss in values]
-    bins = np.histogram_bin_edges([*every, 0.0, NMAC_HORIZONTAL_M], bins=30)
+    bins = np.histogram_bin_edges([*every, 0.0, MANNED_NMAC.horizontal_m], bins=30)
     figure, axes = plt.subplots(figsize=(8, 4))
     for agent, values in misses.items():
         axes.hist(values, bins=bins, histtype="step", lw=1.5, label=f"{agent} ({len(values)})")
-    axes.axvline(NMAC_HORIZONTAL_M, color="red", ls="--", lw=1, label="500 ft (NMAC horizontal)")
+    axes.axvline(
+        MANNED_NMAC.horizontal_m, color="red", ls="--", lw=1, label="500 ft (NMAC vs aircraft)"
+    )
     axes.set(
         xlabel="smallest 3-D separation (m)",
         ylabel="colliding encounters",

@@ -65,7 +65,7 @@ from skydodge.sim.camera import PinholeCamera
 from skydodge.sim.encounters import EncounterSpec, EncounterSuite, generate_suite, resolve_suite
 
 EVAL_SEED = 9001  # reserved for the evaluation Monte Carlo suites (data/suites/README.md)
-FORMAT = 1
+FORMAT = 2  # 2: per-class volumes, loss of well clear, the EDR's and false tracks' inputs
 Backend = Literal["local", "ray"]
 
 
@@ -191,6 +191,7 @@ def fly_chunk(
             geometry=spec.cpa.geometry.value,
             outcome=flight.outcome[row],
             nmac=bool(flight.nmac[row]),
+            lowc=bool(flight.lowc[row]),
             collision=bool(flight.collision[row]),
             min_horizontal_m=float(flight.min_horizontal[row]),
             min_vertical_m=float(flight.min_vertical[row]),
@@ -200,7 +201,11 @@ def fly_chunk(
             manoeuvre_onset_s=optional(flight.manoeuvre_onset[row]),
             path_deviation_m=float(flight.path_deviation[row]),
             duration_s=float(flight.duration[row]),
+            tracked_before_alert_s=float(flight.tracked_before_alert[row]),
+            reaches_alert=bool(flight.reaches_alert[row]),
+            false_tracks=int(flight.false_tracks[row]),
             nmac_unequipped=bool(reference.nmac[row]),
+            lowc_unequipped=bool(reference.lowc[row]),
             min_separation_unequipped_m=float(reference.min_separation[row]),
         )
         lines.append({"result": result.model_dump(mode="json"), "timing_ms": timing_ms})

@@ -30,7 +30,7 @@ import os
 from enum import StrEnum
 from importlib import resources
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 import numpy as np
 from pydantic import Field, ValidationError, model_validator
@@ -40,9 +40,7 @@ from skydodge.config import StrictModel, atomic_write_text, load_validated
 from skydodge.errors import EncounterError
 from skydodge.geometry import wrap_angle
 from skydodge.sim.intruders import CATALOGUE, IntruderKind
-
-NMAC_HORIZONTAL_M = 152.4  # 500 ft
-NMAC_VERTICAL_M = 30.48  # 100 ft
+from skydodge.sim.volumes import MANNED_NMAC, PROTECTION
 
 
 class Geometry(StrEnum):
@@ -124,11 +122,10 @@ class EncounterSpec(StrictModel):
 
     @property
     def nmac_unequipped(self) -> bool:
-        """Would the unequipped ownship have a near mid-air collision in this encounter?"""
-        return (
-            self.cpa.horizontal_miss_m < NMAC_HORIZONTAL_M
-            and abs(self.cpa.vertical_miss_m) < NMAC_VERTICAL_M
-        )
+        """Would the unequipped ownship have a near mid-air collision in this encounter, by its
+        intruder class's NMAC (``volumes.py``)?"""
+        nmac = PROTECTION.of(self.intruder.kind).nmac
+        return bool(nmac.contains(self.cpa.horizontal_miss_m, self.cpa.vertical_miss_m))
 
 
 def spec_from_cpa(
@@ -196,8 +193,18 @@ class GeneratorConfig(StrictModel):
         ]
     )
     time_to_cpa_s: tuple[float, float] = (15.0, 35.0)
-    colliding_horizontal_miss_m: tuple[float, float] = (0.0, 40.0)
-    colliding_vertical_miss_m: tuple[float, float] = (-12.0, 12.0)
+    colliding_horizontal_miss_m: tuple[float, float] = Field(
+        (0.0, 40.0), description="m against aircraft; scaled to a smaller class's NMAC"
+    )
+    colliding_vertical_miss_m: tuple[float, float] = Field(
+        (-12.0, 12.0), description="m against aircraft; scaled to a smaller class's NMAC"
+    )
+    colliding_misses: Literal["class", "manned"] = Field(
+        "class",
+        description="colliding misses drawn for the intruder's own class's NMAC (volumes.py), "
+        "or for the manned NMAC whatever the class (the suites drawn before the classes had "
+        "volumes of their own)",
+    )
     safe_horizontal_miss_m: tuple[float, float] = (200.0, 500.0)
     safe_vertical_miss_m: tuple[float, float] = (45.0, 120.0)
     safe_vertical_share: float = Field(
@@ -313,15 +320,20 @@ def _draw_candidate(
         if high < 0.3 * CATALOGUE[kind].speed_range[0]:
             return None  # this kind cannot fly that slowly
     speed = float(rng.uniform(low, high))
+    # The colliding misses are drawn for the manned NMAC and scaled to this class's volume,
+    # so that a colliding encounter is one against its own class's volume (volumes.py).
+    nmac = PROTECTION.of(kind).nmac if config.colliding_misses == "class" else MANNED_NMAC
+    across = nmac.horizontal_m / MANNED_NMAC.horizontal_m
+    level = nmac.vertical_m / MANNED_NMAC.vertical_m
     if colliding:
-        hmd = float(rng.uniform(*config.colliding_horizontal_miss_m))
-        vmd = float(rng.uniform(*config.colliding_vertical_miss_m))
+        hmd = float(rng.uniform(*config.colliding_horizontal_miss_m)) * across
+        vmd = float(rng.uniform(*config.colliding_vertical_miss_m)) * level
     elif rng.random() < config.safe_vertical_share:
-        hmd = float(rng.uniform(*config.colliding_horizontal_miss_m))
+        hmd = float(rng.uniform(*config.colliding_horizontal_miss_m)) * across
         vmd = float(rng.uniform(*config.safe_vertical_miss_m)) * rng.choice([-1.0, 1.0])
     else:
         hmd = float(rng.uniform(*config.safe_horizontal_miss_m))
-        vmd = float(rng.uniform(*config.colliding_vertical_miss_m))
+        vmd = float(rng.uniform(*config.colliding_vertical_miss_m)) * level
     t_cpa = float(rng.uniform(*config.time_to_cpa_s))
     cpa = CPA(
         time_s=t_cpa,

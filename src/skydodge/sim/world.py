@@ -14,8 +14,10 @@ measures, from the truth:
 * the **separations** between ownship and intruder (horizontal, vertical, 3-D) with their minima
   over continuous time: between two frames the relative motion is taken as linear and the
   closest point on that segment is used, so a fast pass between frames is not missed;
-* **NMAC** (horizontal < 152.4 m and vertical < 30.48 m at the same time: the segment enters
-  that cylinder) and **collision** (3-D separation under the intruder type's collision radius).
+* **NMAC** (the segment enters the intruder class's NMAC cylinder, ``sim/volumes.py``: 152.4 m
+  and 30.48 m against aircraft, the small NMAC against drones and birds), **loss of well clear**
+  (it enters the class's well-clear cylinder, where one is defined) and **collision** (3-D
+  separation under the intruder type's collision radius: the bodies touch).
 """
 
 from __future__ import annotations
@@ -26,9 +28,10 @@ import numpy as np
 
 from skydodge.geometry import body_to_world, project, world_to_camera
 from skydodge.sim.camera import PinholeCamera
-from skydodge.sim.encounters import NMAC_HORIZONTAL_M, NMAC_VERTICAL_M, EncounterSpec
+from skydodge.sim.encounters import EncounterSpec
 from skydodge.sim.intruders import CATALOGUE, KINDS, IntruderTrack
 from skydodge.sim.ownship import KinematicOwnship, OwnshipModel
+from skydodge.sim.volumes import PROTECTION, ProtectionVolumes
 
 
 @dataclass
@@ -92,10 +95,11 @@ def segment_closest(start: np.ndarray, end: np.ndarray) -> np.ndarray:
 
 
 def segment_enters_cylinder(
-    start: np.ndarray, end: np.ndarray, radius: float, half_height: float
+    start: np.ndarray, end: np.ndarray, radius: np.ndarray, half_height: np.ndarray
 ) -> np.ndarray:
     """Does each segment start→end (N, 3) pass through the vertical cylinder of ``radius`` and
-    ``half_height`` about the origin? Exactly: the parameters ``s ∈ [0, 1]`` inside the radius
+    ``half_height`` (scalars, or one per segment) about the origin? A cylinder of zero size is
+    never entered. Exactly: the parameters ``s ∈ [0, 1]`` inside the radius
     form an interval (a quadratic inequality), those inside the height another (a linear one),
     and the segment enters the cylinder where the two overlap. This is the NMAC test."""
     delta = end - start
@@ -123,14 +127,20 @@ def segment_enters_cylinder(
 
 
 class EncounterWorld:
-    """N encounters flown in lockstep at the camera's frame rate ``dt``."""
+    """N encounters flown in lockstep at the camera's frame rate ``dt``, each judged by its
+    intruder class's ``volumes``."""
 
     def __init__(
-        self, camera: PinholeCamera, ownship: OwnshipModel | None = None, dt: float = 0.1
+        self,
+        camera: PinholeCamera,
+        ownship: OwnshipModel | None = None,
+        dt: float = 0.1,
+        volumes: ProtectionVolumes = PROTECTION,
     ) -> None:
         self.camera = camera
         self.ownship = ownship or KinematicOwnship()
         self.dt = dt
+        self.volumes = volumes
         self.specs: list[EncounterSpec] = []
 
     # ---------------------------------------------------------------- reset
@@ -144,10 +154,11 @@ class EncounterWorld:
         self.collision_radius = np.array(
             [CATALOGUE[s.intruder.kind].collision_radius for s in specs]
         )
+        self.cylinders = self._cylinders(specs)
         self.ownship.reset(*self._ownship_initial(specs))
         self.mission_heading = self.ownship.state.yaw.copy()
         self.min_horizontal, self.min_vertical, self.min_separation = np.full((3, n), np.inf)
-        self.nmac, self.collision, self.seen = np.zeros((3, n), bool)
+        self.nmac, self.lowc, self.collision, self.seen = np.zeros((4, n), bool)
         self.range_rate = np.zeros(n)
         self.intruder_position, self.intruder_heading = np.zeros((n, 3)), np.zeros(n)
         self.relative = np.zeros((n, 3))
@@ -182,9 +193,23 @@ class EncounterWorld:
         self.time[rows] = 0.0
         self.duration[rows] = [spec.duration_s for spec in specs]
         self.collision_radius[rows] = [CATALOGUE[s.intruder.kind].collision_radius for s in specs]
+        for name, values in self._cylinders(specs).items():
+            self.cylinders[name][rows] = values
         self.ownship.reset_rows(rows, *self._ownship_initial(specs))
         self.mission_heading[rows] = self.ownship.state.yaw[rows]
         self._start_measurements(rows)
+
+    def _cylinders(self, specs: list[EncounterSpec]) -> dict[str, np.ndarray]:
+        """Each encounter's NMAC and well-clear cylinders, from its intruder's class (a class
+        without a well clear gets a cylinder of zero size, never entered)."""
+        classes = [self.volumes.of(spec.intruder.kind) for spec in specs]
+        well_clear = [c.well_clear for c in classes]
+        return {
+            "nmac_horizontal": np.array([c.nmac.horizontal_m for c in classes]),
+            "nmac_vertical": np.array([c.nmac.vertical_m for c in classes]),
+            "wc_horizontal": np.array([w.horizontal_m if w else 0.0 for w in well_clear]),
+            "wc_vertical": np.array([w.vertical_m if w else 0.0 for w in well_clear]),
+        }
 
     @staticmethod
     def _ownship_initial(specs: list[EncounterSpec]):
@@ -202,6 +227,7 @@ class EncounterWorld:
             (self.min_vertical, np.inf),
             (self.min_separation, np.inf),
             (self.nmac, False),
+            (self.lowc, False),
             (self.collision, False),
             (self.seen, False),
             (self.range_rate, 0.0),
@@ -243,8 +269,12 @@ class EncounterWorld:
         self.min_horizontal[rows] = np.minimum(self.min_horizontal[rows], min_horizontal)
         self.min_vertical[rows] = np.minimum(self.min_vertical[rows], min_vertical)
         self.min_separation[rows] = np.minimum(self.min_separation[rows], separation)
+        cylinders = {name: values[rows] for name, values in self.cylinders.items()}
         self.nmac[rows] |= segment_enters_cylinder(
-            previous, current, NMAC_HORIZONTAL_M, NMAC_VERTICAL_M
+            previous, current, cylinders["nmac_horizontal"], cylinders["nmac_vertical"]
+        )
+        self.lowc[rows] |= segment_enters_cylinder(
+            previous, current, cylinders["wc_horizontal"], cylinders["wc_vertical"]
         )
         self.collision[rows] |= separation < self.collision_radius[rows]
 
