@@ -97,3 +97,21 @@ def test_an_episode_that_ends_at_an_nmac_ends_there_when_the_env_says_so():
     flown = fly(make_agent(AgentSpec(name="none"), FLOWN), [spec], [(0, 0)], FLOWN)
     assert stopped.nmac[0] and flown.nmac[0]
     assert stopped.duration[0] < flown.duration[0] == pytest.approx(spec.duration_s)
+
+
+def test_the_detection_rate_inputs_follow_the_range_and_the_sight_of_the_obstacle():
+    """Head-on with an aircraft at 65 m/s closing: seen from the start, straight on, it is in
+    sight for (start range − 300 m) / 65 m/s before the alert range; an encounter that starts
+    inside the alert range is not one the rate can count."""
+    from skydodge.control.baselines import Unequipped
+
+    watcher = StateAgent(Unequipped())  # flies straight on and sees the truth
+    far = head_on("far", seconds=8.0)
+    flight = fly(watcher, [far], [(0, 0)], FLOWN)
+    start = np.hypot(far.intruder.north_m - far.ownship.north_m,
+                     far.intruder.east_m - far.ownship.east_m)  # fmt: skip
+    assert flight.reaches_alert[0]
+    assert flight.tracked_before_alert[0] == pytest.approx((start - 300.0) / 65.0, abs=0.25)
+    near = fly(watcher, [head_on("near", seconds=2.0)], [(0, 0)], FLOWN)
+    assert not near.reaches_alert[0]  # it starts 130 m away, inside the alert range
+    assert flight.false_tracks[0] == 0  # an agent that sees the truth has no false track

@@ -31,8 +31,10 @@ The outcomes (:class:`Flight`, arrays over the encounters)
     cross-track deviation from the mission line, and what the field's detection figures need:
     the longest the agent had seen the obstacle without a break before the range first fell to
     the class's alert range (``tracked_before_alert``, the encounter detection rate's input),
-    whether the range fell to 1.1 times the alert range at all (``reaches_alert``: the
-    encounters the rate counts, as the Airborne Object Tracking challenge does), and the
+    whether the range, from beyond the alert range at the start, fell to 1.1 times it
+    (``reaches_alert``: the encounters the rate counts, as the Airborne Object Tracking
+    challenge does; one that starts inside the alert range cannot be tracked 3 s before it),
+    and the
     confirmed tracks that were not on the obstacle when confirmed (``false_tracks``).
 
 The per-frame hook
@@ -210,6 +212,7 @@ class _Outcomes:
         kinds = [spec.intruder.kind for spec in world.specs]
         self.alert_range = np.array([world.volumes.of(kind).alert_range_m for kind in kinds])
         self.alerted, self.reaches_alert = np.zeros((2, num), bool)
+        self.starts_outside = world.obstacle.range_m > self.alert_range  # else not counted
         self.seen_run, self.tracked_before_alert = np.zeros((2, num))
         self.false_tracks = np.zeros(num, int)
         self.counted_tracks: list[set[int]] = [set() for _ in range(num)]
@@ -241,7 +244,8 @@ class _Outcomes:
             self.tracked_before_alert[before], self.seen_run[before]
         )
         self.alerted |= flying & (world.obstacle.range_m <= self.alert_range)
-        self.reaches_alert |= flying & (world.obstacle.range_m <= 1.1 * self.alert_range)
+        near = world.obstacle.range_m <= 1.1 * self.alert_range
+        self.reaches_alert |= flying & self.starts_outside & near
 
     def _count_false_tracks(self, track_id: np.ndarray, seen: np.ndarray, flying) -> None:
         """A track counts once, when first seen confirmed: false if not on the obstacle then."""

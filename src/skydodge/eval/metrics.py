@@ -25,9 +25,12 @@ Figures (:func:`summarise`, JSON keys), over all encounters and for each class (
     NMACs over the safe encounters: the ones the agent caused.
 ``edr``
     The encounter detection rate of the Airborne Object Tracking challenge: of the encounters
-    whose range falls to 1.1 times the class's alert range, the share in which the agent saw
-    the obstacle without a break for at least :data:`EDR_TRACK_S` before the range first fell
-    to the alert range (300 m against aircraft; ``volumes.py`` for drones and birds).
+    that start beyond the class's alert range and come within 1.1 times it, the share in which
+    the agent saw the obstacle without a break for at least :data:`EDR_TRACK_S` before the
+    range first fell to the alert range (300 m against aircraft; ``volumes.py`` for drones and
+    birds). In the closed loop a turn that takes the obstacle out of the field of view ends
+    the sight of it, so an agent that turns away early and is later closed on out of view
+    counts as undetected: the figure reads the manoeuvre as well as the perception.
 ``false_tracks_per_hour``
     Confirmed tracks that were not on the obstacle when confirmed, per hour flown (agents
     that see the truth have none).
