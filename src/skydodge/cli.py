@@ -20,6 +20,7 @@ from skydodge.errors import SkydodgeError
 from skydodge.eval.cli import eval_command
 from skydodge.perception.saliency.cli import data_app, detector_app
 from skydodge.perception.track_cli import track_app
+from skydodge.sim.presets import CAMERA_CONFIG_HELP, CAMERA_HELP, CameraName
 
 app = typer.Typer(
     no_args_is_help=True,
@@ -44,6 +45,12 @@ ConfigOption = Annotated[
         "--config", help="TOML file with an [EnvConfig] (camera, airframe, render, reward …)."
     ),
 ]
+CameraOption = Annotated[CameraName | None, typer.Option(help=CAMERA_CONFIG_HELP)]
+
+
+def camera_name(camera: CameraName | None) -> str | None:
+    """The preset name of a ``--camera`` option (None: not given)."""
+    return camera.value if camera is not None else None
 
 
 def print_summary(summary: dict, title: str) -> None:
@@ -58,6 +65,7 @@ def demo(
     out: Annotated[Path, typer.Option(help="Output folder.")] = Path("out/demo"),
     seed: Annotated[int, typer.Option(help="Seed of the encounter and the renderer.")] = 0,
     config: ConfigOption = None,
+    camera: CameraOption = None,
 ) -> None:
     """Fly one colliding encounter with the vision agent and unequipped: video, still, summary.
 
@@ -67,7 +75,7 @@ def demo(
     from skydodge.envs.avoid import load_env_config
     from skydodge.eval.demo import run_demo
 
-    summary = run_demo(out, seed, load_env_config(config))
+    summary = run_demo(out, seed, load_env_config(config, camera_name(camera)))
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=2))
     table = Table(title=f"skydodge demo — {summary['encounter']} ({summary['intruder']})")
     for column in ("agent", "outcome", "min separation", "first track", "avoiding from"):
@@ -138,6 +146,7 @@ def sim_sight(
     suite: Annotated[str, typer.Option(help="Shipped suite, suite file, or mc:N[:SEED].")],
     json_out: Annotated[Path, typer.Option("--json", help="Figures to write (.json).")],
     config: ConfigOption = None,
+    camera: CameraOption = None,
 ) -> None:
     """When the camera first sees each intruder kind, against when it enters the NMAC cylinder.
 
@@ -148,7 +157,8 @@ def sim_sight(
     from skydodge.eval.runner import resolve_eval_suite
     from skydodge.sim.sight import sight_lines, table
 
-    figures = sight_lines(resolve_eval_suite(suite), load_env_config(config).camera)
+    settings = load_env_config(config, camera_name(camera))
+    figures = sight_lines(resolve_eval_suite(suite), settings.camera)
     header, rows = table(figures)
     title = f"what the camera sees before an NMAC, {suite} (median range · before it · lead)"
     shown = Table(title=title)
@@ -169,6 +179,7 @@ def sim_render(
     spec: Annotated[Path | None, typer.Option(help="A single encounter spec (.json).")] = None,
     seed: Annotated[int, typer.Option(help="Renderer seed.")] = 0,
     config: ConfigOption = None,
+    camera: CameraOption = None,
 ) -> None:
     """Render one encounter, flown unequipped, with the ground-truth overlay."""
     from skydodge.envs.avoid import load_env_config
@@ -179,7 +190,7 @@ def sim_render(
     if (suite is None) == (spec is None):
         raise SkydodgeError("give exactly one of --suite or --spec")
     encounter = load_spec(spec) if spec else resolve_suite(suite)[index]
-    settings = load_env_config(config)
+    settings = load_env_config(config, camera_name(camera))
     flight = draw_flight(encounter, settings, seed=seed)
     write_video(out, flight.frames, fps=settings.frame_rate_hz)
     print_summary(flight.summary(), encounter.name)
@@ -223,11 +234,20 @@ def report_figures(results: dict, title: str, json_out: Path | None) -> None:
 def bench_sim(
     json_out: Annotated[Path | None, typer.Option("--json", help="Write the figures here.")] = None,
     seconds: Annotated[float, typer.Option(min=0.2, help="Time spent on each measurement.")] = 3.0,
+    camera: Annotated[
+        list[CameraName] | None,
+        typer.Option(
+            help="Presets whose render frames/s to measure (repeat; default all); paper, the "
+            "reference of the ratios, always. " + CAMERA_HELP
+        ),
+    ] = None,
 ) -> None:
-    """Env steps/s, rendered frames/s, and PyBullet's tiny renderer measured in the same run."""
+    """Env steps/s, rendered frames/s (at each camera preset, and as a ratio to paper's), and
+    PyBullet's tiny renderer, measured in the same run."""
     from skydodge.bench.sim import run_sim_benchmark
 
-    results = run_sim_benchmark(seconds, progress=True)
+    cameras = [c.value for c in camera] if camera else None
+    results = run_sim_benchmark(seconds, progress=True, cameras=cameras)
     report_figures(results, "skydodge bench sim", json_out)
 
 

@@ -6,6 +6,15 @@ Figures (JSON keys):
 * ``sim_steps_per_s_batched`` — env steps per second of ``AvoidVectorEnv`` (``num_envs`` at once);
 * ``render_fps`` / ``render_fps_batched`` — 320×240 frames per second of ``Renderer.render`` and
   of ``Renderer.render_batch`` (``batch`` cameras per call) on encounter scenes;
+* ``render_fps_<preset>`` — frames per second of ``Renderer.render`` at each camera preset
+  (``sim/presets.py``; ``-`` in a name becomes ``_``) on the same encounter scenes, the
+  ``paper`` one being ``render_fps``; ``render_<preset>_vs_paper`` is its ratio to
+  ``render_fps``. The presets' timed windows are taken in turn, so that a background load slows
+  each alike and the ratios stay fair;
+* ``renderer_mb_<preset>`` / ``render_peak_mb_<preset>`` — what a renderer holds once it has
+  drawn a frame (its scratch images and noise buffer; the textures, shared by every renderer
+  of a seed, are not counted) and the most a frame adds on top while it is drawn (its image and
+  truth included), both as NumPy allocations traced by ``tracemalloc``, in MB;
 * ``pybullet_tiny_fps`` — PyBullet's ``ER_TINY_RENDERER`` ``getCameraImage`` at 320×240 on a
   comparable scene (a textured ground plane and an intruder built from the same primitives:
   ellipsoids as scaled spheres, boxes), measured in the same run;
@@ -18,6 +27,7 @@ Every figure is the best of three timed windows of ``seconds / 3``, so a backgro
 from __future__ import annotations
 
 import time
+import tracemalloc
 from collections.abc import Callable
 
 import numpy as np
@@ -28,6 +38,7 @@ from skydodge.envs.vector import AvoidVectorEnv
 from skydodge.errors import SkydodgeError
 from skydodge.sim.camera import PinholeCamera
 from skydodge.sim.encounters import generate_suite
+from skydodge.sim.presets import CAMERA_PRESETS
 from skydodge.sim.render import Renderer
 from skydodge.sim.world import EncounterWorld
 
@@ -41,6 +52,20 @@ def rate(work: Callable[[], int], seconds: float) -> float:
         while (elapsed := time.perf_counter() - start) < seconds / 3:
             done += work()
         best = max(best, done / elapsed)
+    return best
+
+
+def interleaved_rates(works: dict[str, Callable[[], int]], seconds: float) -> dict[str, float]:
+    """:func:`rate` of several works, each given ``seconds``, their timed windows taken in turn."""
+    for work in works.values():
+        work()
+    best = dict.fromkeys(works, 0.0)
+    for _ in range(3):
+        for name, work in works.items():
+            done, start = 0, time.perf_counter()
+            while (elapsed := time.perf_counter() - start) < seconds / 3:
+                done += work()
+            best[name] = max(best[name], done / elapsed)
     return best
 
 
@@ -81,21 +106,58 @@ def encounter_scenes(count: int) -> list:
     return world.scenes()
 
 
-def render_rates(seconds: float, batch: int) -> tuple[float, float]:
+def batched_render_rate(seconds: float, batch: int) -> float:
+    """320×240 frames/s of ``render_batch`` over ``batch`` encounter scenes a call."""
     config = EnvConfig()
     renderer = Renderer(PinholeCamera(config.camera), config.render, seed=0)
     scenes = encounter_scenes(batch)
-
-    def single() -> int:
-        for scene in scenes[:8]:
-            renderer.render(scene)
-        return 8
 
     def batched() -> int:
         renderer.render_batch(scenes)
         return len(scenes)
 
-    return rate(single, seconds), rate(batched, seconds)
+    return rate(batched, seconds)
+
+
+def camera_render_figures(seconds: float, cameras: list[str]) -> dict[str, float]:
+    """Each preset's single-frame render rate, its ratio to paper's, and its memory (module
+    docstring), on the same eight encounter scenes."""
+    scenes = encounter_scenes(8)
+    config = EnvConfig(camera={"width": 16, "height": 16})
+    Renderer(PinholeCamera(config.camera), config.render, seed=0)  # the shared textures, cached
+    renderers, figures = {}, {}
+    for name in cameras:  # memory, traced apart from the timing (tracing slows allocation)
+        key = name.replace("-", "_")
+        config = EnvConfig(camera_preset=name)
+        tracemalloc.start()
+        renderer = Renderer(PinholeCamera(config.camera), config.render, seed=0)
+        renderer.render(scenes[0])  # its scratch images are made on first use
+        held, _ = tracemalloc.get_traced_memory()
+        tracemalloc.reset_peak()
+        for scene in scenes:
+            renderer.render(scene)
+        peak = tracemalloc.get_traced_memory()[1] - held
+        tracemalloc.stop()
+        renderers[name] = renderer
+        figures[f"renderer_mb_{key}"] = held / 2**20
+        figures[f"render_peak_mb_{key}"] = peak / 2**20
+
+    def one_frame(renderer: Renderer) -> Callable[[], int]:
+        turn = iter(range(1 << 62))
+
+        def work() -> int:
+            renderer.render(scenes[next(turn) % len(scenes)])
+            return 1
+
+        return work
+
+    rates = interleaved_rates({name: one_frame(r) for name, r in renderers.items()}, seconds)
+    for name, fps in rates.items():
+        key = name.replace("-", "_")
+        figures[f"render_fps_{key}"] = fps
+        if name != "paper":
+            figures[f"render_{key}_vs_paper"] = fps / rates["paper"]
+    return figures
 
 
 def pybullet_rate(seconds: float, width: int = 320, height: int = 240) -> float:
@@ -158,13 +220,23 @@ def pybullet_rate(seconds: float, width: int = 320, height: int = 240) -> float:
 
 
 def run_sim_benchmark(
-    seconds: float = 3.0, num_envs: int = 16384, batch: int = 64, progress: bool = False
+    seconds: float = 3.0,
+    num_envs: int = 16384,
+    batch: int = 64,
+    progress: bool = False,
+    cameras: list[str] | None = None,
 ) -> dict[str, float]:
-    """All figures of this benchmark, measured in one run (module docstring)."""
+    """All figures of this benchmark, measured in one run (module docstring), the render rates
+    at the camera presets ``cameras`` (default all; paper always, the ratios' reference)."""
+    cameras = ["paper", *(c for c in cameras or CAMERA_PRESETS if c != "paper")]
+    unknown = [c for c in cameras if c not in CAMERA_PRESETS]
+    if unknown:
+        raise SkydodgeError(f"unknown camera presets {unknown}; choose from {list(CAMERA_PRESETS)}")
     steps = [
         ("sim_steps_per_s", lambda: single_env_rate(seconds)),
         ("sim_steps_per_s_batched", lambda: vector_env_rate(seconds, num_envs)),
-        ("render", lambda: render_rates(seconds, batch)),
+        ("render_cameras", lambda: camera_render_figures(seconds, cameras)),
+        ("render_fps_batched", lambda: batched_render_rate(seconds, batch)),
         ("pybullet_tiny_fps", lambda: pybullet_rate(seconds)),
     ]
     results: dict[str, float] = {}
@@ -173,13 +245,13 @@ def run_sim_benchmark(
         for name, measure in steps:
             bar.update(task, description=f"measuring {name}")
             value = measure()
-            if name == "render":
-                results["render_fps"], results["render_fps_batched"] = value
+            if name == "render_cameras":
+                results["render_fps"] = value["render_fps_paper"]
+                by_camera = value
             else:
                 results[name] = value
             bar.advance(task)
     results["render_batched_vs_pybullet"] = (
         results["render_fps_batched"] / results["pybullet_tiny_fps"]
     )
-    results |= {"num_envs": num_envs, "render_batch": batch}
-    return results
+    return results | {"num_envs": num_envs, "render_batch": batch} | by_camera

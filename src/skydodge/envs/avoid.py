@@ -36,6 +36,7 @@ Termination
 from __future__ import annotations
 
 import os
+import tomllib
 from typing import Any, Literal
 
 import gymnasium as gym
@@ -43,10 +44,16 @@ import numpy as np
 from gymnasium import spaces
 from pydantic import Field, model_validator
 
-from skydodge.config import StrictModel, load_toml
-from skydodge.errors import EnvError
+from skydodge.config import StrictModel, load_validated
+from skydodge.errors import ConfigError, EnvError
 from skydodge.geometry import wrap_angle
-from skydodge.sim.camera import CameraConfig, PinholeCamera
+from skydodge.sim.camera import (
+    CAMERA_PRESETS,
+    DEFAULT_CAMERA,
+    CameraConfig,
+    PinholeCamera,
+    camera_preset,
+)
 from skydodge.sim.encounters import (
     EncounterSpec,
     EncounterSuite,
@@ -60,6 +67,7 @@ from skydodge.sim.volumes import ProtectionVolumes
 from skydodge.sim.world import EncounterWorld
 
 RATE_LIMIT = 3.0
+CameraPresetName = Literal[tuple(CAMERA_PRESETS)]  # type: ignore[valid-type]
 # The columns of the Avoid-v0 observation, in order (module docstring).
 STATE_FEATURES = ("u", "v", "size", "u_rate", "v_rate", "looming", "visible", "bank", "heading")
 
@@ -75,8 +83,18 @@ class RewardConfig(StrictModel):
 
 
 class EnvConfig(StrictModel):
-    """Everything an avoidance environment needs; validated at the edge."""
+    """Everything an avoidance environment needs; validated at the edge.
 
+    ``camera_preset`` names the camera (``sim/presets.py``: ``paper``, ``daa``, ``daa-half``); it
+    fills the camera's size, field of view and colour, ``frame_rate_hz`` and the render's
+    ``blur_sigma_px`` and ``noise_std`` wherever they are not given explicitly, so
+    ``EnvConfig(camera_preset="daa", camera={"hfov_deg": 40})`` is the AOT sensor behind a
+    narrower lens (as ``RenderConfig``'s lighting ``preset`` does for the weather)."""
+
+    camera_preset: CameraPresetName = Field(
+        DEFAULT_CAMERA,
+        description="the camera preset the camera, frame rate and sensor fields start from",
+    )
     frame_rate_hz: float = Field(10.0, gt=0, le=100)
     max_heading_change_deg: float = Field(90.0, gt=0, le=180, description="Δψ_max")
     backend: Literal["kinematic", "jsbsim"] = "kinematic"
@@ -106,6 +124,33 @@ class EnvConfig(StrictModel):
     def dt(self) -> float:
         return 1.0 / self.frame_rate_hz
 
+    @model_validator(mode="before")
+    @classmethod
+    def _apply_camera_preset(cls, data: Any) -> Any:
+        """Fill the camera, frame-rate and sensor fields not given from ``camera_preset``."""
+        if not isinstance(data, dict) or data.get("camera_preset", DEFAULT_CAMERA) not in (
+            CAMERA_PRESETS
+        ):
+            return data  # an unknown preset is then reported by the Literal check
+        preset = CAMERA_PRESETS[data.get("camera_preset", DEFAULT_CAMERA)]
+        data = dict(data)
+        for key, fields in (("camera", preset.camera()), ("render", preset.sensor())):
+            given = _given(data.get(key))
+            if given is not None:  # anything else is left to the field's own check
+                data[key] = fields | given
+        data.setdefault("frame_rate_hz", preset.frame_rate_hz)
+        return data
+
+    def with_camera(self, name: str) -> EnvConfig:
+        """This config with the camera preset ``name``: its size, field of view, colour, frame
+        rate, blur and noise replace these; the mount, lighting and all else stay."""
+        preset = camera_preset(name)
+        data = self.model_dump()
+        data["camera"] |= preset.camera()
+        data["render"] |= preset.sensor()
+        data |= {"camera_preset": name, "frame_rate_hz": preset.frame_rate_hz}
+        return type(self).model_validate(data)
+
     @model_validator(mode="after")
     def _airspeed_in_envelope(self) -> EnvConfig:
         """The JSBSim Cessna cannot fly the small UAV's 25 m/s: say so before any episode."""
@@ -123,10 +168,44 @@ class EnvConfig(StrictModel):
         return self
 
 
-def load_env_config(path: str | os.PathLike | None) -> EnvConfig:
+def _given(section: Any) -> dict | None:
+    """The fields given explicitly in a config section (a model's set fields, a table's
+    keys; none when absent), or None for what is neither."""
+    if isinstance(section, StrictModel):
+        return section.model_dump(include=section.model_fields_set)
+    if section is None or isinstance(section, dict):
+        return dict(section or {})
+    return None
+
+
+def load_env_config(path: str | os.PathLike | None = None, camera: str | None = None) -> EnvConfig:
     """The :class:`EnvConfig` of a TOML file (validated, errors naming the file and field);
-    the defaults without one."""
-    return load_toml(EnvConfig, path) if path else EnvConfig()
+    the defaults without one.
+
+    ``camera`` (a command's ``--camera``) names the camera preset: it applies first, and the
+    file's own ``[camera]``, ``frame_rate_hz`` and ``[render]`` fields win over it, as over the
+    file's own ``camera_preset``. A file that names a different ``camera_preset`` is refused
+    rather than silently overridden."""
+    if camera is not None:
+        camera_preset(camera)  # an unknown name: one error listing the presets
+    if not path:
+        return EnvConfig(camera_preset=camera) if camera else EnvConfig()
+    named: list[Any] = []
+
+    def parse(text: str) -> Any:
+        data = tomllib.loads(text)
+        named.append(data.get("camera_preset"))
+        if camera is not None and "camera_preset" not in data:
+            data["camera_preset"] = camera
+        return data
+
+    config = load_validated(EnvConfig, path, parse)
+    if camera is not None and named[0] != camera and named[0] is not None:
+        raise ConfigError(
+            f"{path} sets camera_preset = {named[0]!r} and the command line --camera {camera}: "
+            "give the camera once (drop one of them)"
+        )
+    return config
 
 
 def make_ownship(config: EnvConfig) -> OwnshipModel:

@@ -17,6 +17,7 @@ from rich.console import Console
 from rich.table import Table
 
 from skydodge.config import atomic_write_text
+from skydodge.sim.presets import CAMERA_CONFIG_HELP, CameraName
 
 console = Console()
 
@@ -78,6 +79,7 @@ def eval_command(
     config: Annotated[
         Path | None, typer.Option(help="TOML file with an [EnvConfig] (camera, airframe …).")
     ] = None,
+    camera: Annotated[CameraName | None, typer.Option(help=CAMERA_CONFIG_HELP)] = None,
     tracker: Annotated[
         Path | None,
         typer.Option(help="TOML of the vision agent's tracker settings (TrackerConfig's fields)."),
@@ -101,7 +103,7 @@ def eval_command(
         RunConfig,
         {
             "agent": {"name": agent.value, "policy": policy, "detector": detector},
-            "env": load_env_config(config),
+            "env": load_env_config(config, camera and camera.value),
             "tracker": load_toml(TrackerConfig, tracker) if tracker else TrackerConfig(),
             "chunk": chunk,
         },

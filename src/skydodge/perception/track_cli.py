@@ -19,6 +19,7 @@ import typer
 from rich.console import Console
 
 from skydodge.config import atomic_write_text
+from skydodge.sim.presets import CAMERA_CONFIG_HELP, CameraName
 
 if TYPE_CHECKING:
     from skydodge.perception.tracker import TrackerConfig
@@ -31,6 +32,7 @@ MethodOption = Annotated[
 ]
 WeightsOption = Annotated[Path | None, typer.Option(help="Weights of a learned detector.")]
 ConfigOption = Annotated[Path | None, typer.Option("--config", help="TOML [EnvConfig].")]
+CameraOption = Annotated[CameraName | None, typer.Option(help=CAMERA_CONFIG_HELP)]
 TrackerOption = Annotated[
     Path | None, typer.Option(help="TOML of tracker settings (TrackerConfig's fields).")
 ]
@@ -66,6 +68,7 @@ def track_run(
         typer.Option(help="Encounter I is rendered (truth noise too) with seed + I, as in eval."),
     ] = 0,
     config: ConfigOption = None,
+    camera: CameraOption = None,
     tracker: TrackerOption = None,
 ) -> None:
     """Fly one encounter unequipped and write its video: saliency overlay, candidate blobs,
@@ -78,7 +81,8 @@ def track_run(
     from skydodge.viz.tracking import draw_tracking
 
     spec = resolve_suite(suite)[index]
-    settings, tracking = load_env_config(config), tracker_config(tracker)
+    settings = load_env_config(config, camera and camera.value)
+    tracking = tracker_config(tracker)
     detecting = EncounterDetector(SourceSpec(method, weights), settings, tracking, seed)
     source = detecting.saliency_source(index)
     observer = TrackedObserver.for_env(
@@ -108,6 +112,7 @@ def track_eval(
     drop_fraction: DropOption = 0.3,
     seed: Annotated[int, typer.Option(help="Seed of renderer noise and frame drops.")] = 0,
     config: ConfigOption = None,
+    camera: CameraOption = None,
     tracker: TrackerOption = None,
     record: Annotated[
         Path | None,
@@ -125,7 +130,7 @@ def track_eval(
     from skydodge.sim.encounters import resolve_suite
 
     encounters = resolve_suite(suite)
-    settings = load_env_config(config)
+    settings = load_env_config(config, camera and camera.value)
     meta = {"suite": encounters.name, "method": method, "weights": weights and str(weights)}
     meta |= {"seed": seed, "env_config": settings.model_dump(mode="json")}
     recording = Recording(meta) if record else None

@@ -33,10 +33,30 @@ Everything behind the intruders is a function of the ray direction and two horiz
    are cast, shaded and measured (ground truth) together, with one set of calls.
 5. *Sensor*: optical Gaussian blur, optional motion blur from the camera's angular rate, and
    Gaussian noise taken from a pre-generated buffer at a random offset. Exposure is folded into
-   every colour and texture once, at construction.
+   every colour and texture once, at construction. A monochrome camera (``CameraConfig.colour
+   = "grey"``, the ``daa`` presets) takes the luminance before the blur, reads out one noisy
+   value a pixel, and writes it to all three channels of the (H, W, 3) frame.
 
-The lit textures and the noise buffer (~35 MB together) are cached by seed and lighting, so a
-second renderer with the same seed (an environment's seeded reset) is made in a millisecond.
+Bounded memory
+--------------
+Every camera, 320 × 240 to 2448 × 2048 (``sim/presets.py``), is drawn with the same exact
+truth. The frame's own buffers scale with its pixels (about 180 MB for a renderer at
+2448 × 2048, and 40 MB a frame for the image and its truth); the one part that would not stay
+bounded is the intruder cast, whose rays and per-pixel sums grow with the target's image: a
+target filling a 5-megapixel frame casts 80 M rays, 13 GB at once. So the intruders are first
+*planned* (windows and pair boxes, no rays), which prices each frame's cast
+(:data:`SAMPLE_BYTES` a ray …); frames are then cast together up to ``cast_budget``
+(:data:`CAST_BUDGET_BYTES`), and a frame over it on its own is cast, composited and measured in
+bands of image rows, each within the budget. A band is a clip of the plan's windows: every
+ray is cast and resolved exactly as in one cast, every pixel's rays lie in one band, and the
+truth's sums carry over from band to band in the same order (``_add_up``), so the frame and its
+truth are the same to the last bit (the test suite checks it, one row a band). At the usual
+sizes a batch is one cast, as it always was. The noise buffer is drawn a few rows at a time
+(the same numbers), not as one float64 array of four frames.
+
+The lit textures and the noise buffer (~35 MB together at 320 × 240) are cached by seed and
+lighting, so a second renderer with the same seed (an environment's seeded reset) is made in a
+millisecond.
 ``render_batch`` deals frames to two threads; each casts its frames' intruders together, and
 the rest of the per-frame work is almost all OpenCV calls, which release the GIL (how much
 that gains depends on the machine's cores). Per-frame Python is kept to plain floats: NumPy
@@ -92,6 +112,12 @@ CLOUD_LEVEL = 2  # cloud mip: 40 m texels (one per cell of the finest noise octa
 COARSE = 8  # the smooth terms are evaluated every COARSE pixels
 GAMMA = 1.0 / 2.2
 VISIBILITY_CONTRAST = 3.912  # −ln(0.02): meteorological visibility is where contrast falls to 2 %
+# Bounded memory (module doc): what one intruder cast may hold, and what it holds per sample
+# cast (a pair box's), per sample of a window (its nearest hit) and per footprint pixel.
+CAST_BUDGET_BYTES = 256 << 20
+SAMPLE_BYTES, WINDOW_BYTES, PIXEL_BYTES = 224, 32, 256
+COMPOSITE_PIXELS = 1 << 18  # pixels composited at once (float products)
+NOISE_CHUNK = 1 << 21  # noise values drawn at once
 
 PRESETS: dict[str, dict[str, Any]] = {
     "clear": dict(
@@ -274,6 +300,111 @@ class _Cast:
 
 
 @dataclass(frozen=True)
+class _Footprint:
+    """The pixel rectangle ``[row0:row1, col0:col1]`` of an intruder's whole footprint."""
+
+    row0: int
+    row1: int
+    col0: int
+    col1: int
+
+
+class _Tally:
+    """The truth sums of G intruders, added up over the casts (bands) of their footprints."""
+
+    def __init__(self, count: int) -> None:
+        big = np.iinfo(np.int64).max
+        self.area, self.u_sum, self.v_sum = (np.zeros(count) for _ in range(3))
+        self.full = np.zeros(count, np.int64)
+        self.bbox = np.array([[big], [big], [-1], [-1]], np.int64).repeat(count, axis=1)
+        self.peak = np.full(count, -1.0, np.float32)
+        self.peak_row, self.peak_col = np.zeros(count, np.int64), np.zeros(count, np.int64)
+        self.shown = np.zeros(count, bool)
+        self.faint = np.zeros(count, bool)
+
+
+class _Casting:
+    """The intruders of a batch of frames (``items``: frame, camera position, camera→world,
+    position, body→world, shape), their plan, and their casts: per frame a list of (cast,
+    truth), except the ``banded`` frames, cast band by band as they are drawn."""
+
+    def __init__(self, items: list, frames: int) -> None:
+        self.items = items
+        self.frame = np.array([item[0] for item in items], np.int64)
+        self.plan: rays.Plan | None = None
+        self.relative = self.distance = self.fade = np.zeros(0)
+        self.banded: set[int] = set()
+        self.casts: list[list[tuple[_Cast | None, IntruderTruth]]] = [[] for _ in range(frames)]
+
+
+def _add_up(total: np.ndarray, owner: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """``total + bincount(owner, weights)``, added in the same order as a bincount of the
+    earlier bands' weights followed by these (``bincount`` adds in input order), so that a
+    footprint cast in bands sums to the very same floats as cast whole."""
+    count = len(total)
+    index = np.concatenate([np.arange(count), owner])
+    return np.bincount(index, np.concatenate([total, weights]), minlength=count)
+
+
+def _intruder_costs(plan: rays.Plan) -> np.ndarray:
+    """Bytes a cast of each intruder (G,) holds at its peak, about (:data:`SAMPLE_BYTES` …)."""
+    count = len(plan.samples)
+    pairs = np.bincount(plan.window_of, plan.pair_samples(), minlength=count)
+    window = plan.window
+    windows = (window[1] - window[0]) * (window[3] - window[2])
+    row0, row1, col0, col1 = plan.footprint()
+    pixels = (row1 - row0) * (col1 - col0)
+    return pairs * SAMPLE_BYTES + windows * WINDOW_BYTES + pixels * PIXEL_BYTES
+
+
+def _row_costs(plan: rays.Plan, select: np.ndarray, height: int) -> np.ndarray:
+    """Bytes a cast of the ``select`` ed intruders holds for each image row (height,)."""
+    s = plan.samples
+    pairs = select[plan.window_of]
+    owner, box = plan.window_of[pairs], plan.box[:, pairs]
+    start, end = box[0] // s[owner], -(-box[1] // s[owner])
+    per_row = [(box[3] - box[2]) * s[owner] * SAMPLE_BYTES]
+    row0, row1, col0, col1 = (part[select] for part in plan.footprint())
+    window = plan.window[:, select]
+    per_row.append((window[3] - window[2]) * s[select] * WINDOW_BYTES + (col1 - col0) * PIXEL_BYTES)
+    starts, ends = np.concatenate([start, row0]), np.concatenate([end, row1])
+    costs = np.concatenate(per_row).astype(float)
+    steps = np.zeros(height + 1)
+    np.add.at(steps, starts, costs)
+    np.add.at(steps, ends, -costs)
+    return np.maximum(np.cumsum(steps[:-1]), 0.0)
+
+
+def _bands(row_costs: np.ndarray, budget: float) -> list[tuple[int, int]]:
+    """Consecutive row bands ``(first, end)`` of the image whose costs stay within ``budget``
+    (a row over it on its own is a band), leaving out bands that cost nothing."""
+    total = np.cumsum(row_costs)
+    bands, start, height = [], 0, len(row_costs)
+    while start < height:
+        before = float(total[start - 1]) if start else 0.0
+        end = int(np.searchsorted(total, before + budget, side="right"))
+        end = min(max(end, start + 1), height)
+        if total[end - 1] > before:
+            bands.append((start, end))
+        start = end
+    return bands
+
+
+def _single_truth(coverage, mask, truth: IntruderTruth) -> GroundTruth:
+    """The truth of a frame with one intruder: the intruder's own."""
+    stats = {k: getattr(truth, k) for k in ("pixels", "area_px", "bbox", "visible")}
+    return GroundTruth(
+        coverage=coverage,
+        mask=mask,
+        **stats,
+        centre_uv=truth.centre_uv,
+        range_m=truth.range_m,
+        above_horizon=truth.above_horizon,
+        intruders=[truth],
+    )
+
+
+@dataclass(frozen=True)
 class _TextureLevel:
     """One tileable texture, periodically padded by ``pad`` texels on every side so that the
     ground within ``reach`` of the camera maps inside the array: OpenCV's warp is five times
@@ -342,10 +473,20 @@ def _cloud_level(seed: int, cover: float, texel_m: float) -> _TextureLevel:
 
 
 @functools.lru_cache(maxsize=4)
-def _noise(seed: int, std: float, height: int, width: int) -> tuple[np.ndarray, np.ndarray]:
-    """Sensor noise buffer of twice the frame size, as its positive and negative parts."""
-    noise = np.round(np.random.default_rng(seed).normal(0.0, std, (2 * height, 2 * width, 3)))
-    up, down = np.clip(noise, 0, 255).astype(np.uint8), np.clip(-noise, 0, 255).astype(np.uint8)
+def _noise(
+    seed: int, std: float, height: int, width: int, channels: int = 3
+) -> tuple[np.ndarray, np.ndarray]:
+    """Sensor noise buffer of twice the frame size, as its positive and negative parts, drawn
+    a few rows at a time (the same numbers as in one draw, without the float64 copies of the
+    whole buffer that would be 1.5 GB at 2448 × 2048)."""
+    rng = np.random.default_rng(seed)
+    shape = (2 * height, 2 * width, channels)[: 3 if channels > 1 else 2]
+    up, down = np.empty(shape, np.uint8), np.empty(shape, np.uint8)
+    step = max(1, NOISE_CHUNK // (2 * width * channels))
+    for top in range(0, shape[0], step):
+        noise = np.round(rng.normal(0.0, std, (min(step, shape[0] - top), *shape[1:])))
+        up[top : top + step] = np.clip(noise, 0, 255)
+        down[top : top + step] = np.clip(-noise, 0, 255)
     up.setflags(write=False)
     down.setflags(write=False)
     return up, down
@@ -355,12 +496,15 @@ class _Buffers:
     """Per-worker scratch images. Preallocated because fresh large allocations page-fault on
     every frame, which costs more than the arithmetic."""
 
-    def __init__(self, height: int, width: int) -> None:
+    def __init__(self, height: int, width: int, grey: bool = False) -> None:
         def image(channels: int = 3) -> np.ndarray:
             shape = (height, width, channels) if channels > 1 else (height, width)
             return np.zeros(shape, np.uint8)
 
-        self.frame, self.blurred, self.product, self.texture3 = (image() for _ in range(4))
+        self.frame, self.product, self.texture3 = (image() for _ in range(3))
+        # The sensor's scratch images (the clouds' product is free by then), or three of one
+        # channel for a monochrome camera.
+        self.sensor = [image(1) for _ in range(3)] if grey else [image(), self.product]
         self.weight3, self.texture4 = image(), image(4)
         self.scratch4 = image(4)
         self.transmittance, self.alpha, self.weight, self.light = (image(1) for _ in range(4))
@@ -419,15 +563,24 @@ class Renderer:
             np.float32
         )
 
-        # Sensor noise: a buffer twice the frame, read at a random offset each frame.
-        self._noise_up, self._noise_down = _noise(noise_seed, config.noise_std, h, w)
+        # Sensor noise: a buffer twice the frame, read at a random offset each frame; one
+        # channel for a monochrome camera (its read-out is one value a pixel).
+        self._grey = camera.config.colour == "grey"
+        channels = 1 if self._grey else 3
+        self._noise_up, self._noise_down = _noise(noise_seed, config.noise_std, h, w, channels)
         self._blur = _gaussian_size(config.blur_sigma_px)
 
         self._workers = min(2, os.cpu_count() or 1)
-        self._buffers = [_Buffers(h, w) for _ in range(self._workers)]
+        self._buffers: list[_Buffers | None] = [None] * self._workers  # made on first use
         self._pool: ThreadPoolExecutor | None = None
+        self.cast_budget = CAST_BUDGET_BYTES  # what one intruder cast may hold (module doc)
 
     # ----------------------------------------------------------------------------- interface
+
+    @property
+    def grey(self) -> bool:
+        """A monochrome camera: frames hold three equal channels."""
+        return self._grey
 
     def reseed(self, seed: int | np.random.Generator) -> None:
         """Restart the per-frame random stream (the noise offsets) without rebuilding textures:
@@ -471,12 +624,13 @@ class Renderer:
             positions = np.array([scenes[i].camera_position for i in frames], np.float64)
             rotations = np.array([scenes[i].camera_to_world for i in frames], np.float64)
             sky, transmittance = self._smooth_terms(positions, rotations)
-            casts = self._cast_intruders([scenes[i] for i in frames])
-            buffers = self._buffers[worker]
+            casting = self._casting([scenes[i] for i in frames])
+            buffers = self._worker_buffers(worker)
             for k, i in enumerate(frames):
                 truths[i] = self._render_one(
                     scenes[i],
-                    casts[k],
+                    casting,
+                    k,
                     sky[k],
                     transmittance[k],
                     offsets[i],
@@ -495,6 +649,13 @@ class Renderer:
         return out, truths  # type: ignore[return-value]
 
     # ------------------------------------------------------------------------------ internals
+
+    def _worker_buffers(self, worker: int) -> _Buffers:
+        buffers = self._buffers[worker]
+        if buffers is None:  # a worker's own, so no two threads make the same one
+            w, h = self._size
+            buffers = self._buffers[worker] = _Buffers(h, w, self._grey)
+        return buffers
 
     def _smooth_terms(self, positions: np.ndarray, rotations: np.ndarray):
         """Sky/haze colour (N, h, w, 3) and transmittance (N, h, w) uint8 on the coarse grid."""
@@ -524,7 +685,7 @@ class Renderer:
         return sky8, trans8
 
     def _render_one(
-        self, scene, casts, sky, transmittance, offset, buf: _Buffers, out, coverage, mask
+        self, scene, casting, k, sky, transmittance, offset, buf: _Buffers, out, coverage, mask
     ) -> GroundTruth:
         w, h = self._size
         frame = buf.frame
@@ -544,7 +705,10 @@ class Renderer:
         if sky_poly and self._clouds and -position[2] < self.config.cloud_altitude_m:
             self._draw_clouds(buf, position, homography, sky_poly, ground_poly, scene.time)
 
-        truth = self._draw_intruders(frame, casts, coverage, mask, w, h)
+        if k in casting.banded:
+            truth = self._draw_banded(frame, casting, k, coverage, mask)
+        else:
+            truth = self._draw_intruders(frame, casting.casts[k], coverage, mask, w, h)
         self._sensor(buf, scene, offset, out)
         return truth
 
@@ -663,21 +827,55 @@ class Renderer:
             centre = (round(cx * 16), round(cy * 16))
             cv2.circle(frame, centre, round(radius * 16), (255, 255, 250), -1, cv2.LINE_AA, 4)
 
-    def _cast_intruders(
-        self, scenes: list[Scene]
-    ) -> list[list[tuple[_Cast | None, IntruderTruth]]]:
-        """Ray-cast, shade and haze every intruder of the batch at once (NumPy calls per
-        batch, not per intruder: most targets are a few pixels, so the calls are the cost);
-        return, per scene and intruder, how to composite it (None: out of view) and its truth."""
+    def _casting(self, scenes: list[Scene]) -> _Casting:
+        """Plan the intruders of a batch of frames and cast every frame that fits the memory
+        budget (module doc, *Bounded memory*); the rest are cast band by band as drawn."""
         w, h = self._size
         items = [
             (n, s.camera_position, s.camera_to_world, i.position, i.body_to_world, i.shape)
             for n, s in enumerate(scenes)
             for i in s.intruders
         ]
+        casting = _Casting(items, len(scenes))
         if not items:
-            return [[] for _ in scenes]
-        hits = rays.cast(items, self.camera.focal_px, self._sun, w, h)
+            return casting
+        casting.plan = plan = rays.plan(items, self.camera.focal_px, self._sun, w, h)
+        casting.relative = np.array([item[3] - item[1] for item in items])
+        casting.distance = np.linalg.norm(casting.relative, axis=1)
+        casting.fade = np.exp(-self._beta * casting.distance)
+        costs = _intruder_costs(plan)
+        frame_costs = np.bincount(casting.frame, costs, minlength=len(scenes))
+        if frame_costs.sum() <= self.cast_budget:  # the usual case: one cast for the batch
+            groups = [None]
+        else:
+            casting.banded = set(np.flatnonzero(frame_costs > self.cast_budget).tolist())
+            groups, group, total = [], [], 0.0
+            for k, cost in enumerate(frame_costs.tolist()):
+                if k in casting.banded:
+                    continue
+                if group and total + cost > self.cast_budget:
+                    groups.append(group)
+                    group, total = [], 0.0
+                group.append(k)
+                total += cost
+            groups += [group] if group else []
+        for group in groups:
+            select = None if group is None else np.isin(casting.frame, group)
+            tally = _Tally(len(items))
+            casts = self._cast(rays.execute(plan, select), casting, tally)
+            which = np.flatnonzero(select) if select is not None else np.arange(len(items))
+            for g, truth in zip(which.tolist(), self._truths(tally, casting, which), strict=True):
+                cast = casts[g]
+                if cast is not None and tally.faint[g]:  # the peak pixel of a faint target
+                    cast.mask[tally.peak_row[g] - cast.row0, tally.peak_col[g] - cast.col0] = True
+                casting.casts[casting.frame[g]].append((cast, truth))
+        return casting
+
+    def _cast(self, hits: rays.Hits, casting: _Casting, tally: _Tally) -> list[_Cast | None]:
+        """Shade and haze the hits of one cast (NumPy calls per cast, not per intruder: most
+        targets are a few pixels, so the calls are the cost) into each intruder's composite,
+        and add its truth sums to ``tally``; None where an intruder has no footprint here."""
+        w, h = self._size
         sizes = np.diff(hits.pixel_start)
         count = len(sizes)
         pixels = int(hits.pixel_start[-1])
@@ -695,14 +893,14 @@ class Renderer:
             colour = (
                 total / (coverage[:, None] * samples[:, None]) * self.config.exposure
             ) ** GAMMA
-        relative = np.array([item[3] - item[1] for item in items])
-        distance = np.linalg.norm(relative, axis=1)
-        weight = coverage * np.repeat(np.exp(-self._beta * distance), sizes)
+        weight = coverage * np.repeat(casting.fade, sizes)
         keep = (1.0 - weight)[:, None]
         add = np.nan_to_num(np.minimum(colour * 255.0, 255.0)) * weight[:, None]
         coverage32 = coverage.astype(np.float32)
 
-        # Truth per intruder: area, pixels, bounding box and centroid of its coverage.
+        # Truth per intruder: area, pixels, bounding box and centroid of its coverage, added
+        # to the sums of its earlier bands (seeded bincounts: the same additions, in the same
+        # order, as one cast of the whole footprint).
         owner = np.repeat(np.arange(count), sizes)
         local = np.arange(pixels) - np.repeat(hits.pixel_start[:-1], sizes)
         width = hits.col1 - hits.col0
@@ -710,84 +908,143 @@ class Renderer:
         row += np.repeat(hits.row0, sizes)
         col += np.repeat(hits.col0, sizes)
         weights = coverage32.astype(np.float64)
-        area = np.bincount(owner, weights, minlength=count)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            u = np.bincount(owner, (col + 0.5 - w / 2) * weights, minlength=count) / area
-            v = np.bincount(owner, (row + 0.5 - h / 2) * weights, minlength=count) / area
+        tally.area = _add_up(tally.area, owner, weights)
+        tally.u_sum = _add_up(tally.u_sum, owner, (col + 0.5 - w / 2) * weights)
+        tally.v_sum = _add_up(tally.v_sum, owner, (row + 0.5 - h / 2) * weights)
         mask = coverage32 >= 0.5
-        full = np.bincount(owner, mask, minlength=count).astype(int)
-        bbox = np.zeros((4, count), np.int64)
+        tally.full += np.bincount(owner, mask, minlength=count).astype(np.int64)
         nonempty = np.flatnonzero(sizes > 0)
         if len(nonempty):
             covered = coverage32 > 0.0
             big = np.iinfo(np.int64).max
             starts = hits.pixel_start[nonempty]
-            bbox[0, nonempty] = np.minimum.reduceat(np.where(covered, col, big), starts)
-            bbox[1, nonempty] = np.minimum.reduceat(np.where(covered, row, big), starts)
-            bbox[2, nonempty] = np.maximum.reduceat(np.where(covered, col, -1), starts) + 1
-            bbox[3, nonempty] = np.maximum.reduceat(np.where(covered, row, -1), starts) + 1
-            # A visible target too small to fill half a pixel marks its peak pixel (the first).
-            peak = np.repeat(np.maximum.reduceat(coverage32, starts), sizes[nonempty])
-            first = np.where(coverage32 == peak, np.arange(pixels), pixels)
+            bbox = tally.bbox[:, nonempty]
+            np.minimum(
+                bbox[0], np.minimum.reduceat(np.where(covered, col, big), starts), out=bbox[0]
+            )
+            np.minimum(
+                bbox[1], np.minimum.reduceat(np.where(covered, row, big), starts), out=bbox[1]
+            )
+            np.maximum(
+                bbox[2], np.maximum.reduceat(np.where(covered, col, -1), starts), out=bbox[2]
+            )
+            np.maximum(
+                bbox[3], np.maximum.reduceat(np.where(covered, row, -1), starts), out=bbox[3]
+            )
+            tally.bbox[:, nonempty] = bbox
+            # The peak-coverage pixel (the first of them), for a target too faint to fill
+            # half a pixel anywhere; an earlier band keeps it on a tie.
+            peak = np.maximum.reduceat(coverage32, starts)
+            first = np.where(
+                coverage32 == np.repeat(peak, sizes[nonempty]), np.arange(pixels), pixels
+            )
             first = np.minimum.reduceat(first, starts)
-            faint = (full[nonempty] == 0) & (area[nonempty] > 0.0)
-            mask[first[faint]] = True
+            better = peak > tally.peak[nonempty]
+            where = nonempty[better]
+            tally.peak[where] = peak[better]
+            tally.peak_row[where] = row[first[better]]
+            tally.peak_col[where] = col[first[better]]
+        tally.shown |= hits.shown
 
-        out: list[list[tuple[_Cast | None, IntruderTruth]]] = [[] for _ in scenes]
-        for g, item in enumerate(items):
-            cast = None
-            if hits.shown[g]:
-                r0, r1, c0, c1 = (int(x[g]) for x in (hits.row0, hits.row1, hits.col0, hits.col1))
-                crop = slice(hits.pixel_start[g], hits.pixel_start[g + 1])
-                shape = (r1 - r0, c1 - c0)
-                cast = _Cast(
-                    r0,
-                    r1,
-                    c0,
-                    c1,
-                    coverage32[crop].reshape(shape),
-                    mask[crop].reshape(shape),
-                    keep[crop].reshape(*shape, 1),
-                    add[crop].reshape(*shape, 3),
-                )
-            visible = bool(area[g] > 0.0)
-            stats = dict(
-                pixels=max(int(full[g]), 1) if visible else 0,
-                area_px=float(area[g]) if visible else 0.0,
-                bbox=tuple(int(b) for b in bbox[:, g]) if visible else None,
-                centre_uv=np.array([u[g], v[g]]) if visible else np.full(2, np.nan),
-                visible=visible,
+        casts: list[_Cast | None] = [None] * count
+        for g in np.flatnonzero(hits.shown).tolist():
+            r0, r1, c0, c1 = (int(x[g]) for x in (hits.row0, hits.row1, hits.col0, hits.col1))
+            crop = slice(hits.pixel_start[g], hits.pixel_start[g + 1])
+            shape = (r1 - r0, c1 - c0)
+            casts[g] = _Cast(
+                r0,
+                r1,
+                c0,
+                c1,
+                coverage32[crop].reshape(shape),
+                mask[crop].reshape(shape),
+                keep[crop].reshape(*shape, 1),
+                add[crop].reshape(*shape, 3),
             )
-            truth = IntruderTruth(
-                **stats, range_m=float(distance[g]), above_horizon=bool(relative[g, 2] < 0.0)
-            )
-            out[item[0]].append((cast, truth))
-        return out
+        return casts
 
     @staticmethod
-    def _draw_intruders(frame, casts, coverage, mask, w: int, h: int) -> GroundTruth:
+    def _truths(tally: _Tally, casting: _Casting, which: np.ndarray) -> list[IntruderTruth]:
+        """The truths of intruders ``which`` from their complete sums; marks ``tally.faint``."""
+        area = tally.area
+        visible = area > 0.0
+        tally.faint = visible & (tally.full == 0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            u, v = tally.u_sum / area, tally.v_sum / area
+        truths = []
+        for g in which.tolist():
+            shown = bool(visible[g])
+            x0, y0, x1, y1 = (int(b) for b in tally.bbox[:, g])
+            truths.append(
+                IntruderTruth(
+                    pixels=max(int(tally.full[g]), 1) if shown else 0,
+                    area_px=float(area[g]) if shown else 0.0,
+                    bbox=(x0, y0, x1 + 1, y1 + 1) if shown else None,
+                    centre_uv=np.array([u[g], v[g]]) if shown else np.full(2, np.nan),
+                    range_m=float(casting.distance[g]),
+                    above_horizon=bool(casting.relative[g, 2] < 0.0),
+                    visible=shown,
+                )
+            )
+        return truths
+
+    def _draw_banded(self, frame, casting: _Casting, k: int, coverage, mask) -> GroundTruth:
+        """Cast, composite and measure the intruders of frame ``k`` of ``casting`` band by
+        band of image rows, each band within the memory budget: the same frame and truth as
+        one cast (the test suite checks it), for a target that fills the image of a large
+        camera."""
+        w, h = self._size
+        plan = casting.plan
+        select = casting.frame == k
+        own = np.flatnonzero(select)
+        tally = _Tally(len(casting.items))
+        boxes: dict[int, list[int]] = {}
+        for rows in _bands(_row_costs(plan, select, h), self.cast_budget):
+            casts = self._cast(rays.execute(plan, select, rows), casting, tally)
+            for g in own.tolist():
+                cast = casts[g]
+                if cast is None:
+                    continue
+                self._composite(frame, cast, coverage)
+                if len(own) == 1:
+                    mask[cast.row0 : cast.row1, cast.col0 : cast.col1] = cast.mask
+                box = boxes.setdefault(g, [cast.row0, cast.row1, cast.col0, cast.col1])
+                box[0], box[1] = min(box[0], cast.row0), max(box[1], cast.row1)
+        mine = self._truths(tally, casting, own)
+        if len(own) == 1:
+            g = int(own[0])
+            if tally.faint[g]:
+                mask[tally.peak_row[g], tally.peak_col[g]] = True
+            return _single_truth(coverage, mask, mine[0])
+        areas = [_Footprint(*boxes[g]) if g in boxes else None for g in own.tolist()]
+        for area in filter(None, areas):  # coverages of different intruders may overlap
+            crop = coverage[area.row0 : area.row1, area.col0 : area.col1]
+            np.minimum(crop, 1.0, out=crop)
+        return _frame_truth(coverage, mask, mine, areas, w, h)
+
+    @staticmethod
+    def _composite(frame, cast: _Cast, coverage) -> None:
+        """Composite one cast intruder into the frame and add its coverage, a few rows at a
+        time (the float products of a large footprint would otherwise be its biggest arrays)."""
+        step = max(1, COMPOSITE_PIXELS // max(cast.col1 - cast.col0, 1))
+        for top in range(cast.row0, cast.row1, step):
+            bottom = min(top + step, cast.row1)
+            part = slice(top - cast.row0, bottom - cast.row0)
+            roi = frame[top:bottom, cast.col0 : cast.col1]
+            roi[...] = np.round(roi * cast.keep[part] + cast.add[part]).astype(np.uint8)
+        coverage[cast.row0 : cast.row1, cast.col0 : cast.col1] += cast.coverage
+
+    def _draw_intruders(self, frame, casts, coverage, mask, w: int, h: int) -> GroundTruth:
         """Composite the frame's cast intruders; return its ground truth, whose ``coverage``
         and ``mask`` are the given zeroed (H, W) arrays, filled in here."""
         areas = [cast for cast, _ in casts]
         for cast in filter(None, areas):
-            crop = (slice(cast.row0, cast.row1), slice(cast.col0, cast.col1))
-            roi = frame[crop]
-            roi[...] = np.round(roi * cast.keep + cast.add).astype(np.uint8)
-            coverage[crop] += cast.coverage
+            self._composite(frame, cast, coverage)
         if len(casts) == 1:  # the common case: the frame's truth is the intruder's own
             cast, truth = casts[0]
             if cast is not None:
                 mask[cast.row0 : cast.row1, cast.col0 : cast.col1] = cast.mask
-            stats = {k: getattr(truth, k) for k in ("pixels", "area_px", "bbox", "visible")}
-            return GroundTruth(
-                coverage=coverage,
-                mask=mask,
-                **stats,
-                centre_uv=truth.centre_uv,
-                range_m=truth.range_m,
-                above_horizon=truth.above_horizon,
-                intruders=[truth],
-            )
+            return _single_truth(coverage, mask, truth)
         if len(casts) > 1:  # coverages of different intruders may overlap
             for cast in filter(None, areas):
                 crop = coverage[cast.row0 : cast.row1, cast.col0 : cast.col1]
@@ -795,22 +1052,32 @@ class Renderer:
         return _frame_truth(coverage, mask, [truth for _, truth in casts], areas, w, h)
 
     def _sensor(self, buf: _Buffers, scene: Scene, offset: np.ndarray, out: np.ndarray) -> None:
-        """Optics then sensor: blur (optical, motion) acts on light, noise on the read-out."""
+        """Optics then sensor: blur (optical, motion) acts on light, noise on the read-out. A
+        monochrome camera sees the luminance (ITU-R BT.601 weights) and reads out one noisy
+        value a pixel, written to all three channels."""
         image = buf.frame
+        first, second = buf.sensor[:2]
+        if self._grey:
+            cv2.cvtColor(image, cv2.COLOR_RGB2GRAY, dst=buf.sensor[2])
+            image = buf.sensor[2]
         if self._blur is not None:
-            cv2.GaussianBlur(image, self._blur, self.config.blur_sigma_px, dst=buf.blurred)
-            image = buf.blurred
+            cv2.GaussianBlur(image, self._blur, self.config.blur_sigma_px, dst=first)
+            image = first
         if self.config.motion_blur and scene.angular_rate is not None:
             kernel = self._motion_kernel(np.asarray(scene.angular_rate, dtype=float))
             if kernel is not None:
-                target = buf.product if image is buf.blurred else buf.blurred
+                target = second if image is first else first
                 cv2.filter2D(image, -1, kernel, dst=target)
                 image = target
+        read_out = (second if image is first else first) if self._grey else out
         if self.config.noise_std > 0.0:
             (dy, dx), (w, h) = offset, self._size
-            cv2.add(image, self._noise_up[dy : dy + h, dx : dx + w], dst=out)
-            cv2.subtract(out, self._noise_down[dy : dy + h, dx : dx + w], dst=out)
-        else:
+            cv2.add(image, self._noise_up[dy : dy + h, dx : dx + w], dst=read_out)
+            cv2.subtract(read_out, self._noise_down[dy : dy + h, dx : dx + w], dst=read_out)
+            image = read_out
+        if self._grey:
+            cv2.cvtColor(image, cv2.COLOR_GRAY2RGB, dst=out)
+        elif image is not out:
             np.copyto(out, image)
 
     def _motion_kernel(self, rate: np.ndarray) -> np.ndarray | None:

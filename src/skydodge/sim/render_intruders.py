@@ -24,6 +24,11 @@ form. The ray parameter t is the same in every frame, which makes depths of diff
 primitives and intruders directly comparable: a window's samples are also cast against the
 other intruders of its frame, and a sample counts for the intruder whose primitive is nearest
 (its own on a tie). Normals are computed afterwards, only for the visible hits.
+
+A cast is *planned* first (:func:`plan`: sample densities, windows and pair boxes, no rays),
+which says what it will cost, then *executed* (:func:`execute`) whole, for some of its
+intruders, or for a band of image rows only, every sample the same whichever: the renderer
+casts a target that fills a large image band by band (``render.py``, *Bounded memory*).
 """
 
 from __future__ import annotations
@@ -80,6 +85,39 @@ class _Primitives:
     centre_norm: np.ndarray
 
 
+@dataclass(frozen=True)
+class Plan:
+    """Where the intruders of a batch (G of them) are cast, before any ray is: the sample
+    density and window of each, and the K pair boxes (window × primitive, ellipsoids first),
+    in sample rows and columns ``box = (row0, row1, col0, col1)``. Planning costs a few NumPy
+    calls per batch; :func:`execute` then casts all of it, or only some intruders, or only the
+    pixel rows of one band, the same samples seen the same way whichever."""
+
+    prims: _Primitives
+    focal_px: float
+    width: int
+    height: int
+    samples: np.ndarray
+    shown: np.ndarray
+    window: np.ndarray
+    window_of: np.ndarray
+    primitive: np.ndarray
+    rank: np.ndarray
+    box: np.ndarray
+
+    def footprint(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Each intruder's footprint ``[row0:row1, col0:col1]`` in pixels (empty where not
+        shown)."""
+        s = self.samples
+        row0, row1, col0, col1 = self.window
+        return row0 // s, -(-row1 // s), col0 // s, -(-col1 // s)
+
+    def pair_samples(self) -> np.ndarray:
+        """The samples each pair box casts (K,)."""
+        box = self.box
+        return np.maximum(box[1] - box[0], 0) * np.maximum(box[3] - box[2], 0)
+
+
 def cast(
     intruders: list[tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[Primitive]]],
     focal_px: float,
@@ -89,6 +127,17 @@ def cast(
 ) -> Hits:
     """Ray-cast intruders given as (frame, camera position, camera→world, position,
     body→world, shape), grouped by frame."""
+    return execute(plan(intruders, focal_px, sun_world, width, height))
+
+
+def plan(
+    intruders: list[tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[Primitive]]],
+    focal_px: float,
+    sun_world: np.ndarray,
+    width: int,
+    height: int,
+) -> Plan:
+    """The :class:`Plan` of intruders given as in :func:`cast`."""
     frame = np.array([item[0] for item in intruders], np.int64)
     counts = np.array([len(item[5]) for item in intruders], np.int64)
     starts = np.concatenate([[0], np.cumsum(counts)])
@@ -120,10 +169,6 @@ def cast(
         s_row1 = np.ceil(np.clip((v1 + height / 2) * samples, 0, height * samples))
     shown = (distance + radius > 0.0) & any_front & (s_col0 < s_col1) & (s_row0 < s_row1)
     window = np.where(shown, np.stack([s_row0, s_row1, s_col0, s_col1]), 0).astype(np.int64)
-    s_row0, s_row1, s_col0, s_col1 = window
-    row0, row1 = s_row0 // samples, -(-s_row1 // samples)
-    col0, col1 = s_col0 // samples, -(-s_col1 // samples)
-    pixel_start = np.concatenate([[0], np.cumsum((row1 - row0) * (col1 - col0))])
 
     # Pair boxes: each shown window with every primitive of its frame, its own first.
     members: dict[int, list[int]] = {}
@@ -146,13 +191,56 @@ def cast(
     size = np.maximum(box[1] - box[0], 0) * np.maximum(box[3] - box[2], 0)
     keep = np.flatnonzero((size > 0) & prims.in_front[primitive])
     keep = keep[np.argsort(prims.is_box[primitive[keep]], kind="stable")]  # ellipsoids first
-    window_of, primitive, rank, box, size = (
+    return Plan(
+        prims,
+        f,
+        width,
+        height,
+        samples,
+        shown,
+        window,
         window_of[keep],
         primitive[keep],
         rank[keep],
         box[:, keep],
-        size[keep],
     )
+
+
+def execute(
+    plan: Plan, select: np.ndarray | None = None, rows: tuple[int, int] | None = None
+) -> Hits:
+    """Cast a plan: every intruder, or those ``select`` (G,) marks, and of those only the
+    pixel rows ``rows = (first, end)``. Each sample is cast and resolved exactly as in the
+    whole plan (a sample's nearest hit involves its own frame's intruders only, and a
+    pixel's samples all lie in its row), so casting a frame band by band, or a batch frame
+    by frame, gives the same hits, in the same order within each pixel. The footprints are
+    then the selected rows only (an intruder outside them is not ``shown``)."""
+    prims, f, width, height = plan.prims, plan.focal_px, plan.width, plan.height
+    samples, shown, window = plan.samples, plan.shown, plan.window
+    window_of, primitive, rank, box = plan.window_of, plan.primitive, plan.rank, plan.box
+    if select is not None or rows is not None:
+        s_row0, s_row1 = window[0], window[1]
+        if select is not None:
+            shown = shown & select
+        if rows is not None:
+            s_row0 = np.maximum(s_row0, rows[0] * samples)
+            s_row1 = np.minimum(s_row1, rows[1] * samples)
+            shown = shown & (s_row0 < s_row1)
+        window = np.where(shown, np.stack([s_row0, s_row1, window[2], window[3]]), 0)
+        pairs = shown[window_of]
+        window_of, primitive, rank = window_of[pairs], primitive[pairs], rank[pairs]
+        box = box[:, pairs].copy()
+        box[0] = np.clip(box[0], window[0, window_of], window[1, window_of])
+        box[1] = np.clip(box[1], window[0, window_of], window[1, window_of])
+    s_row0, s_row1, s_col0, s_col1 = window
+    row0, row1 = s_row0 // samples, -(-s_row1 // samples)
+    col0, col1 = s_col0 // samples, -(-s_col1 // samples)
+    pixel_start = np.concatenate([[0], np.cumsum((row1 - row0) * (col1 - col0))])
+    size = np.maximum(box[1] - box[0], 0) * np.maximum(box[3] - box[2], 0)
+    if select is not None or rows is not None:  # pair boxes the band leaves empty
+        cast_ = np.flatnonzero(size > 0)
+        window_of, primitive, rank = window_of[cast_], primitive[cast_], rank[cast_]
+        box, size = box[:, cast_], size[cast_]
 
     # Every sample of every pair box, flattened: pair box, sample row i and column j, (u, v).
     pair = np.repeat(np.arange(len(size)), size)

@@ -20,6 +20,7 @@ from rich.table import Table
 
 from skydodge.config import atomic_write_text
 from skydodge.perception import PerceptionError
+from skydodge.sim.presets import CAMERA_HELP, CameraName
 from skydodge.viz.tables import METRICS, detector_table, number, plot_curves
 
 data_app = typer.Typer(no_args_is_help=True, help="Saliency datasets: render them from encounters.")
@@ -72,12 +73,23 @@ def data_generate(
     empty_fraction: Annotated[
         float, typer.Option(min=0.0, max=1.0, help="Share of frames without an obstacle.")
     ] = 0.15,
+    camera: Annotated[
+        CameraName, typer.Option(help=CAMERA_HELP + " Sensor noise and blur drawn around its own.")
+    ] = CameraName.paper,
 ) -> None:
     """Render random encounter frames with exact masks into the salient-object layout."""
     from skydodge.perception.saliency.data import generate_dataset
 
     generate_dataset(
-        out, count, seed, preset, looks, empty_fraction, progress=True, sceneries=sceneries
+        out,
+        count,
+        seed,
+        preset,
+        looks,
+        empty_fraction,
+        progress=True,
+        sceneries=sceneries,
+        camera=camera.value,
     )
     console.print(f"wrote {count} frames to {out}")
 

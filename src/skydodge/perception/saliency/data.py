@@ -24,6 +24,8 @@ Generation (:func:`generate_dataset`) flies random encounters and renders frames
   camera pitch and roll (airframe motion, gimbal), which moves the horizon through the image;
 * a share of frames (``empty_fraction``) are rendered without the intruder: the detector must
   learn that empty sky, clouds, sun and ground hold no obstacle;
+* frames are seen through one camera preset (``--camera``, ``sim/presets.py``): its size, field
+  of view and colour, with the looks' sensor noise and blur drawn around its own;
 * each frame is rendered under one of a few *looks*: a lighting preset with its cloud cover,
   visibility, sun azimuth, exposure, sensor noise and optical blur drawn at random, and one of
   ``sceneries`` scenery seeds, each its own ground and cloud textures (renderers are reused:
@@ -233,6 +235,7 @@ FRAMES_PER_ENCOUNTER = 4  # on average: more encounters, more geometries and mor
 CAMERA_PITCH_DEG = 6.0  # random camera pitch jitter, ± (airframe motion, gimbal)
 CAMERA_ROLL_DEG = 4.0  # random camera roll jitter, standard deviation
 SCENERY_SEEDS = 4  # distinct ground and cloud textures by default (the renderer caches four)
+FRAME_BATCH_BYTES = 256 << 20  # rendered frames held at once (image, coverage, mask: 8 B a pixel)
 
 
 @dataclass(frozen=True)
@@ -264,11 +267,16 @@ def generate_dataset(
     empty_fraction: float = 0.15,
     progress: bool = True,
     sceneries: int = SCENERY_SEEDS,
+    camera: str = "paper",
 ) -> Path:
-    """Render ``count`` random frames into the dataset layout under ``out`` (module doc)."""
+    """Render ``count`` random frames into the dataset layout under ``out`` (module doc), seen
+    through the camera preset ``camera`` (``sim/presets.py``)."""
+    from skydodge.sim.camera import CameraConfig, camera_preset
     from skydodge.sim.render import PRESETS, Renderer
 
     out = Path(out)
+    lens = camera_preset(camera)
+    camera_config = CameraConfig(**lens.camera())
     presets = presets or list(PRESETS)
     unknown = sorted(set(presets) - set(PRESETS))
     if unknown:
@@ -283,8 +291,14 @@ def generate_dataset(
             raise PerceptionError(f"{folder} is not empty; generate into a new folder")
 
     streams = np.random.SeedSequence([seed, 0x5A11E7C]).spawn(2)
-    frames = _draw_frames(count, empty_fraction, np.random.default_rng(streams[0]), seed, looks)
-    look_list = _draw_looks(looks, presets, np.random.default_rng(streams[1]), sceneries)
+    frames = _draw_frames(
+        count, empty_fraction, np.random.default_rng(streams[0]), seed, looks, camera_config
+    )
+    look_list = _draw_looks(looks, presets, np.random.default_rng(streams[1]), sceneries, lens)
+    # Frames rendered at once: 32, fewer for a large camera (each holds its image and truth).
+    per_batch = max(
+        1, min(32, FRAME_BATCH_BYTES // (8 * camera_config.width * camera_config.height))
+    )
     records = []
     with Progress(disable=not progress) as bar:
         task = bar.add_task(f"rendering {out}", total=count)
@@ -292,15 +306,15 @@ def generate_dataset(
             mine = [frame for frame in frames if frame.look == look.index]
             if not mine:
                 continue
-            renderer = Renderer(_camera(), look.config, seed=look.scenery_seed)
+            renderer = Renderer(_camera(camera_config), look.config, seed=look.scenery_seed)
             renderer.reseed(look.noise_seed)
-            for start in range(0, len(mine), 32):
-                batch = mine[start : start + 32]
+            for start in range(0, len(mine), per_batch):
+                batch = mine[start : start + per_batch]
                 images, truths = renderer.render_batch([frame.scene for frame in batch])
                 for frame, image, truth in zip(batch, images, truths, strict=True):
                     write_png(out / "Image" / f"{frame.stem}.png", image)
                     write_png(out / "Mask" / f"{frame.stem}.png", truth.mask.astype(np.uint8) * 255)
-                    records.append(_record(frame, truth, look))
+                    records.append(_record(frame, truth, look) | {"camera": camera})
                 bar.advance(task, len(batch))
     records.sort(key=lambda record: record["stem"])
     lines = "".join(json.dumps(record) + "\n" for record in records)
@@ -308,17 +322,24 @@ def generate_dataset(
     return out
 
 
-def _camera():
+def _camera(config=None):
     from skydodge.sim.camera import PinholeCamera
 
-    return PinholeCamera()
+    return PinholeCamera(config)
 
 
 def _draw_looks(
-    count: int, presets: list[str], rng: np.random.Generator, sceneries: int
+    count: int, presets: list[str], rng: np.random.Generator, sceneries: int, lens=None
 ) -> list[Look]:
+    """The looks' renderer settings. The sensor's noise and blur are drawn around the camera
+    preset ``lens``'s own (the paper camera's ranges, scaled by its noise and blur)."""
+    from skydodge.sim.presets import CAMERA_PRESETS
     from skydodge.sim.render import PRESETS, RenderConfig
 
+    paper = CAMERA_PRESETS["paper"]
+    lens = lens or paper
+    noise_scale = lens.noise_std / paper.noise_std
+    blur_scale = lens.blur_sigma_px / paper.blur_sigma_px
     scenery = rng.integers(2**31, size=min(count, sceneries))
     result = []
     for index in range(count):
@@ -330,8 +351,8 @@ def _draw_looks(
             visibility_m=float(np.exp(rng.uniform(np.log(3e3), np.log(3e4)))),
             sun_azimuth_deg=float(rng.uniform(-180.0, 180.0)),
             exposure=float(PRESETS[preset]["exposure"] * rng.uniform(0.8, 1.25)),
-            noise_std=float(rng.uniform(0.5, 5.0)),
-            blur_sigma_px=float(rng.uniform(0.3, 1.2)),
+            noise_std=float(rng.uniform(0.5, 5.0) * noise_scale),
+            blur_sigma_px=float(rng.uniform(0.3, 1.2) * blur_scale),
         )
         noise_seed = int(rng.integers(2**31))
         result.append(Look(index, config, int(scenery[index % len(scenery)]), noise_seed))
@@ -339,7 +360,7 @@ def _draw_looks(
 
 
 def _draw_frames(
-    count: int, empty_fraction: float, rng: np.random.Generator, seed: int, looks: int
+    count: int, empty_fraction: float, rng: np.random.Generator, seed: int, looks: int, camera=None
 ) -> list[Frame]:
     """Fly random encounters and pick the frames to render (module doc), with their stems in
     random order, so that any prefix of the dataset is a fair sample of it."""
@@ -359,21 +380,21 @@ def _draw_frames(
     frames: list[Frame] = []
     for start, n_full, n_empty in zip(starts, full_split, empty_split, strict=True):
         specs = suite.encounters[start : start + ENCOUNTER_CHUNK]
-        for scene, record in _fly_and_pick(specs, int(n_full), int(n_empty), rng):
+        for scene, record in _fly_and_pick(specs, int(n_full), int(n_empty), rng, camera):
             frames.append(Frame("", scene, int(rng.integers(looks)), {**record, "seed": seed}))
     for frame, stem in zip(frames, stems, strict=True):
         frame.stem = stem
     return frames
 
 
-def _fly_and_pick(specs, n_full: int, n_empty: int, rng: np.random.Generator):
+def _fly_and_pick(specs, n_full: int, n_empty: int, rng: np.random.Generator, camera=None):
     """Fly the encounters (with random avoidance-like turns), record every frame's poses, and
     yield ``n_full`` scenes with the intruder, picked by size band, and ``n_empty`` without."""
     from skydodge.geometry import body_to_world
     from skydodge.sim.render import IntruderPose, Scene
     from skydodge.sim.world import EncounterWorld
 
-    world = EncounterWorld(_camera())
+    world = EncounterWorld(_camera(camera))
     world.reset(specs)
     n = len(specs)
     t_cpa = np.array([spec.cpa.time_s for spec in specs])
