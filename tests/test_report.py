@@ -132,7 +132,12 @@ def results(tmp_path):
     write_safety(root / "safety", "geometric")
     write_safety(root / "safety", "none")
     seen = {"range_median_m": 321.4, "before_nmac": 0.99, "lead_median_s": 3.456}
-    sight = {"suite": "mc", "by_class": {"fixed_wing": {"colliding": 10, "px_4": seen}}}
+    camera = {"width": 320, "height": 240}
+    sight = {
+        "suite": "mc",
+        "camera": camera,
+        "by_class": {"fixed_wing": {"colliding": 10, "px_4": seen}},
+    }
     (root / "sight" / "mc.json").write_text(json.dumps(sight))
     bench = {"pipeline_hz": 123.456, "stage_ms": {"render": 4.5}, "agent": "oracle"}
     (root / "bench" / "pipeline.json").write_text(json.dumps(bench))
@@ -152,7 +157,7 @@ def test_the_report_holds_every_table_with_its_numbers(results, tmp_path):
     # geometric: 1 NMAC of 10 colliding; none: 10 of 10. Misses over the colliding: 50 and 200.
     assert "| geometric | 20 (10) | 10.0% | 0.100 | 0.0% | 95.0% | 118 | 200 | 100 |" in text
     assert "| none | 20 (10) | 100.0% | 1.000 | 0.0% | 50.0% | 50 | 50 | 0 |" in text
-    assert "| mc | fixed_wing | 10 | 321 m · 99.0% · 3.46 s |" in text
+    assert "| mc, 320×240 px | fixed_wing | 10 | 321 m · 99.0% · 3.46 s |" in text
     assert "| pipeline_hz | 123.5 |" in text and "| stage_ms.render | 4.5 |" in text
     # Provenance: every section names its files, relative to the results folder.
     assert "**Detector**: `detector/all.json`" in text

@@ -3,7 +3,7 @@
 Everything in skydodge that flies an encounter flies it through :func:`fly` — the Monte Carlo
 evaluation (``eval/runner.py``), the training runs' evaluations (``control/evaluate.py``), the
 tracking evaluation (``perception/track_eval.py``), recorded demonstrations
-(``control/demos.py``), the demo and ``sim render`` — so that an outcome means the same thing
+(``control/record.py``), the demo and ``sim render`` — so that an outcome means the same thing
 wherever it is reported.
 
 How a batch is flown
@@ -20,22 +20,22 @@ Randomness
     frame for that encounter alone), so an encounter flies the same in any batch.
 
 The outcomes (:class:`Flight`, arrays over the encounters)
-    ``outcome`` (``collision``, ``nmac``, ``goal`` or ``clear``), ``nmac`` (collisions count as
-    NMACs), ``lowc`` (a loss of well clear), ``collision``, each against the intruder class's
-    volumes (``sim/volumes.py``), the minimum horizontal, vertical and 3-D separations
-    (continuous time, ``sim/world.py``), ``goal``, the episode's return, its duration, the
-    first frame at which the agent sees *the obstacle* (:func:`sees_the_obstacle`: a vision
-    agent's track on a patch of ground is not a detection) and the range then, the first frame
-    its policy was engaged (``control/engage.py``) and the range then, the onset of its first
-    manoeuvre (a heading command :data:`MANOEUVRE_DEG` or more off the mission), the largest
-    cross-track deviation from the mission line, and what the field's detection figures need:
-    the longest the agent had seen the obstacle without a break before the range first fell to
-    the class's alert range (``tracked_before_alert``, the encounter detection rate's input),
-    whether the range, from beyond the alert range at the start, fell to 1.1 times it
-    (``reaches_alert``: the encounters the rate counts, as the Airborne Object Tracking
-    challenge does; one that starts inside the alert range cannot be tracked 3 s before it),
-    and the
-    confirmed tracks that were not on the obstacle when confirmed (``false_tracks``).
+    * ``outcome`` (``collision``, ``nmac``, ``goal`` or ``clear``); ``nmac`` (collisions count
+      as NMACs), ``lowc`` (a loss of well clear) and ``collision``, each against the intruder
+      class's volumes (``sim/volumes.py``); the minimum horizontal, vertical and 3-D
+      separations (continuous time, ``sim/world.py``); ``goal``, the return and the duration.
+    * The first frame at which the agent sees *the obstacle* (:func:`sees_the_obstacle`: a
+      vision agent's track on a patch of ground is not a detection) and the range then; the
+      first frame its policy was engaged (``control/engage.py``) and the range then; the onset
+      of its first manoeuvre (a heading command :data:`MANOEUVRE_DEG` or more off the
+      mission); the largest cross-track deviation from the mission line.
+    * What the field's detection figures need: the longest the agent saw the obstacle without
+      a break before the range first fell to the class's alert range (``tracked_before_alert``,
+      the encounter detection rate's input); whether the range, from beyond the alert range at
+      the start, fell to 1.1 times it (``reaches_alert``: the encounters the rate counts, as the
+      Airborne Object Tracking challenge does; one that starts inside the alert range cannot
+      be tracked 3 s before it); the confirmed tracks that were not on the obstacle when
+      confirmed (``false_tracks``).
 
 The per-frame hook
     ``on_frame`` sees each encounter's every frame as a :class:`Frame`: what the simulator knows

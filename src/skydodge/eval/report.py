@@ -454,8 +454,10 @@ def sight_section(results: Path, out: Path) -> Section:
         payload = load_json(path)
         with reading([path], "a `skydodge sim sight` result"):
             header, kinds = table(payload)
-            rows += [[payload["suite"], *row] for row in kinds]
-    header = ["suite", *header]
+            camera = payload.get("camera", {})
+            label = f"{payload['suite']}, {camera.get('width')}×{camera.get('height')} px"
+            rows += [[label, *row] for row in kinds]
+    header = ["suite, camera", *header]
     intro = (
         "On the colliding encounters, flown unequipped: the median range at which the "
         "intruder's exact projected area first reaches each pixel count, the share of encounters "
