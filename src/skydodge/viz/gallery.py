@@ -54,7 +54,7 @@ def render_gallery(out: Path | None = None, columns: int = 4) -> np.ndarray:
     tiles = [render_tile(camera, shapes, *spec, seed=i + 1) for i, spec in enumerate(TILES)]
     image = grid(tiles, columns)
     if out is not None:
-        write_png(out, image)
+        write_bgr_png(out, image)
     return image
 
 
@@ -144,8 +144,9 @@ def grid(tiles: list[np.ndarray], columns: int) -> np.ndarray:
     return np.vstack(rows)
 
 
-def write_png(path: Path, image: np.ndarray) -> None:
-    """A BGR (or greyscale) image as a PNG, atomically."""
+def write_bgr_png(path: Path, image: np.ndarray) -> None:
+    """An image drawn with OpenCV, in BGR order (or greyscale), as a PNG, atomically (the
+    datasets' ``saliency.data.write_png`` takes RGB)."""
     ok, encoded = cv2.imencode(".png", image)
     if not ok:
         raise ValueError(f"cannot encode an image of shape {image.shape} as PNG")

@@ -1,6 +1,5 @@
 """The tracking panel: a camera frame with the detector's saliency, the candidate blobs, the
-chosen one and the obstacle's track drawn on it, as ``track run``, the demo and the cockpit show
-it."""
+chosen one and the obstacle's track drawn on it, as ``track run`` and the demo show it."""
 
 from __future__ import annotations
 

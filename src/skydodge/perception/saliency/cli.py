@@ -418,7 +418,7 @@ def diagnose_misses(
     from skydodge.perception.saliency import make_method
     from skydodge.perception.saliency.data import SaliencyDataset
     from skydodge.perception.saliency.diagnose import find_misses, misses_figure
-    from skydodge.viz.gallery import write_png
+    from skydodge.viz.gallery import write_bgr_png
 
     sides = {"below": False, "above": True, "any": None}
     if horizon not in sides:
@@ -430,7 +430,7 @@ def diagnose_misses(
     )
     if not search.misses:
         raise PerceptionError(f"no missed {band} px target in the {search.looked} looked at")
-    write_png(out, misses_figure(search.misses, columns))
+    write_bgr_png(out, misses_figure(search.misses, columns))
     typer.echo(f"wrote {out}: the first {len(search.misses)} misses, among {search.looked} targets")
 
 
