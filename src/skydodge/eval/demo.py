@@ -52,11 +52,11 @@ def run_demo(
     config = (config or EnvConfig()).model_copy(update={"terminate_on_nmac": False})
     spec = spec or demo_encounter(seed)
     started = time.perf_counter()
-    renderer = Renderer(PinholeCamera(config.camera), config.render, config.scenery_seed)
-    straight: list[tuple[np.ndarray, np.ndarray]] = []
+    straight: list[tuple[np.ndarray, np.ndarray]] = []  # the unequipped flight: its map only
     unequipped = fly_unequipped(
-        spec, config, seed, renderer, lambda frame: straight.append(frame.positions)
+        spec, config, seed, None, lambda frame: straight.append(frame.positions)
     )
+    renderer = Renderer(PinholeCamera(config.camera), config.render, config.scenery_seed)
 
     agent = make_agent(AgentSpec(name="vision"), config)
     assert isinstance(agent, VisionAgent)

@@ -65,6 +65,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, replace
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -140,10 +141,15 @@ def detector_source(detector: SaliencyMethod) -> SaliencySource:
 
 
 def fly_unequipped(
-    spec: EncounterSpec, config: EnvConfig, seed: int, renderer: Renderer, on_frame: FrameHook
+    spec: EncounterSpec,
+    config: EnvConfig,
+    seed: int,
+    renderer: Renderer | None,
+    on_frame: FrameHook,
 ) -> Flight:
     """Fly ``spec`` straight on to its end (no NMAC stops it) through the rollout, rendering
-    every frame with the camera noise of ``seed``; ``on_frame`` sees each of them."""
+    every frame with the camera noise of ``seed`` (no rendering without a ``renderer``: the
+    frames then carry the truth alone); ``on_frame`` sees each of them."""
     config = config.model_copy(update={"terminate_on_nmac": False})
     unequipped = make_agent(AgentSpec(name="none"), config)
     return fly(unequipped, [spec], [(0, seed)], config, renderer, on_frame)
@@ -359,12 +365,18 @@ class EncounterDetector:
         self, source: SourceSpec, config: EnvConfig, tracker: TrackerConfig, seed: int
     ) -> None:
         self.source, self.config, self.tracker, self.seed = source, config, tracker, seed
-        self.renderer = Renderer(PinholeCamera(config.camera), config.render, config.scenery_seed)
         self.detector = None
         self.size_calibration = None  # what the detector's blob sizes mean (``saliency/size.py``)
         if source.method != TRUTH_NOISE:
             self.detector = make_method(source.method, source.weights, threads=source.threads)
             self.size_calibration = self.detector.size_calibration
+
+    @cached_property
+    def renderer(self) -> Renderer:
+        """Built where encounters are flown: a process that only hands them to workers never
+        pays for the textures."""
+        config = self.config
+        return Renderer(PinholeCamera(config.camera), config.render, config.scenery_seed)
 
     def saliency_source(self, index: int) -> SaliencySource:
         """The saliency source of encounter ``index``."""
