@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from skydodge.errors import EncounterError
+from skydodge.sim.airspace import ENCOUNTER_ALTITUDE_M
 from skydodge.sim.encounters import (
     CPA,
     GeneratorConfig,
@@ -17,7 +18,7 @@ from skydodge.sim.encounters import (
     save_suite,
     spec_from_cpa,
 )
-from skydodge.sim.intruders import IntruderKind
+from skydodge.sim.intruders import CATALOGUE, IntruderKind
 
 
 def straight_line_miss(spec):
@@ -126,11 +127,29 @@ def test_bad_files_are_reported_by_name(tmp_path):
         resolve_suite("no-such-suite")
 
 
+def test_each_class_is_met_in_its_own_altitude_band_and_speed_range():
+    suite = generate_suite("mc", 300, 11)
+    seen = set()
+    for spec in suite.encounters:
+        kind = spec.intruder.kind
+        seen.add(kind)
+        low, high = ENCOUNTER_ALTITUDE_M[kind]
+        assert low <= spec.ownship.altitude_m <= high
+        speed_low, speed_high = CATALOGUE[kind].speed_range
+        if spec.cpa.geometry is not Geometry.OVERTAKING:
+            assert speed_low <= spec.intruder.speed <= speed_high
+    assert seen == set(IntruderKind)
+    drones = [s.ownship.altitude_m for s in suite.encounters if s.intruder.kind == "multirotor"]
+    assert max(drones) <= 120.0 < 150.0  # below Part 107's 400 ft, under every aircraft
+
+
 def test_invalid_generator_config_is_rejected():
     with pytest.raises(ValueError, match="time_to_cpa_s"):
         GeneratorConfig(time_to_cpa_s=(30.0, 10.0))
     with pytest.raises(ValueError, match="colliding_fraction"):
         GeneratorConfig(colliding_fraction=1.5)
+    with pytest.raises(ValueError, match="no band for the intruder class multirotor"):
+        GeneratorConfig(altitude_m={"fixed_wing": (150.0, 600.0)})
 
 
 @pytest.mark.parametrize("name", ["standard", "smoke", "validation", "heldout", "tracking"])

@@ -39,6 +39,7 @@ from rich.progress import track
 from skydodge.config import StrictModel, atomic_write_text, load_validated
 from skydodge.errors import EncounterError
 from skydodge.geometry import wrap_angle
+from skydodge.sim.airspace import ENCOUNTER_ALTITUDE_M
 from skydodge.sim.intruders import CATALOGUE, IntruderKind
 from skydodge.sim.volumes import MANNED_NMAC, PROTECTION
 
@@ -210,7 +211,10 @@ class GeneratorConfig(StrictModel):
     safe_vertical_share: float = Field(
         0.3, ge=0, le=1, description="safe draws separated vertically rather than horizontally"
     )
-    ownship_altitude_m: tuple[float, float] = (150.0, 600.0)
+    altitude_m: dict[IntruderKind, tuple[float, float]] = Field(
+        default_factory=lambda: dict(ENCOUNTER_ALTITUDE_M),
+        description="m above ground: the band each class's encounters are drawn in (airspace.py)",
+    )
     ownship_airspeed: float = Field(25.0, gt=0)
     manoeuvre_probability: float = Field(0.15, ge=0, le=1)
     time_after_cpa_s: float = Field(12.0, gt=0)
@@ -231,11 +235,16 @@ class GeneratorConfig(StrictModel):
             "colliding_vertical_miss_m",
             "safe_horizontal_miss_m",
             "safe_vertical_miss_m",
-            "ownship_altitude_m",
         ):
             low, high = getattr(self, name)
             if low > high:
                 raise ValueError(f"{name}: lower bound {low} exceeds upper bound {high}")
+        for kind in self.intruders:
+            if kind not in self.altitude_m:
+                raise ValueError(f"altitude_m has no band for the intruder class {kind}")
+            low, high = self.altitude_m[kind]
+            if not 0 < low <= high:
+                raise ValueError(f"altitude_m of {kind}: need 0 < low <= high, got {low}, {high}")
         if not self.intruders or not self.geometries:
             raise ValueError("intruders and geometries must not be empty")
         return self
@@ -344,7 +353,7 @@ def _draw_candidate(
         geometry=geometry,
     )
     ownship = OwnshipInit(
-        altitude_m=float(rng.uniform(*config.ownship_altitude_m)),
+        altitude_m=float(rng.uniform(*config.altitude_m[kind])),
         heading_deg=float(rng.uniform(-180.0, 180.0)),
         airspeed=config.ownship_airspeed,
     )
