@@ -12,10 +12,12 @@ from skydodge.perception import PerceptionError
 from skydodge.perception.saliency import make_method
 from skydodge.perception.saliency.data import SaliencyDataset, write_png
 from skydodge.perception.saliency.infer import (
+    TILE_HALO,
     LearnedSaliency,
     export_onnx,
     load_weights,
     save_weights,
+    tiles,
 )
 from skydodge.perception.saliency.models import build
 from skydodge.perception.saliency.train import Frames, TrainConfig, saliency_loss, train
@@ -113,6 +115,23 @@ def test_onnx_runtime_and_pytorch_agree_on_any_image_size(weights):
     assert np.abs(onnx_map - torch_map).max() < 1e-4
     grey = LearnedSaliency("cnn", weights).predict(image[..., 0])  # greyscale is expanded
     assert grey.shape == (75, 101) and 0.0 <= grey.min() <= grey.max() <= 1.0
+
+
+def test_a_frame_too_large_for_one_run_is_tiled_into_the_same_map(weights):
+    rng = np.random.default_rng(1)
+    image = rng.integers(0, 256, (600, 760), dtype=np.uint8)  # greyscale, as the daa camera's
+    whole = LearnedSaliency("cnn", weights).predict(image)
+    budget = (304 + 2 * TILE_HALO) * (384 + 2 * TILE_HALO)
+    tiled_detector = LearnedSaliency("cnn", weights, max_pixels=budget)
+    grid = tiles((608, 768), budget, TILE_HALO)
+    assert len(grid) == 4
+    covered = np.zeros((608, 768), int)
+    for window, core, _ in grid:
+        covered[core] += 1
+        assert all(s.start % 16 == 0 and s.stop % 16 == 0 for s in window)
+        assert (window[0].stop - window[0].start) * (window[1].stop - window[1].start) <= budget
+    assert (covered == 1).all()  # the cores partition the frame
+    assert np.abs(tiled_detector.predict(image) - whole).max() < 1e-3
 
 
 def test_exported_onnx_file_matches_and_a_stale_one_is_refused(weights, tmp_path):

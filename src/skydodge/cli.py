@@ -255,11 +255,20 @@ def bench_sim(
 def bench_detector(
     json_out: Annotated[Path | None, typer.Option("--json", help="Write the figures here.")] = None,
     seconds: Annotated[float, typer.Option(min=0.2, help="Time spent on each method.")] = 3.0,
+    camera: Annotated[
+        list[CameraName] | None,
+        typer.Option(
+            help="Presets whose whole frames the CNN is timed on (repeat; default all); paper, "
+            "the reference of the ratios, always. " + CAMERA_HELP
+        ),
+    ] = None,
 ) -> None:
-    """Frames/s at 320×240 of the CNN (ONNX Runtime, PyTorch), U²-NetP and the baselines."""
+    """Frames/s at 320×240 of the CNN (ONNX Runtime, PyTorch), U²-NetP and the baselines, and
+    of the CNN on each camera preset's whole frames."""
     from skydodge.bench.detector import run_detector_benchmark
 
-    results = run_detector_benchmark(seconds, progress=True)
+    cameras = [c.value for c in camera] if camera else None
+    results = run_detector_benchmark(seconds, progress=True, cameras=cameras)
     report_figures(results, "skydodge bench detector", json_out)
 
 
@@ -270,15 +279,26 @@ def bench_pipeline(
         str, typer.Option(help="Agent to measure (as in `skydodge eval`).")
     ] = "oracle",
     policy: Annotated[str | None, typer.Option(help="Its policy file, if it takes one.")] = None,
-    encounters: Annotated[int, typer.Option(min=1, help="Suite size for the runner.")] = 400,
+    encounters: Annotated[
+        int, typer.Option(min=0, help="Suite size for the runner (0: skip the runner).")
+    ] = 400,
+    loop_encounters: Annotated[
+        int, typer.Option(min=1, help="Encounters flown one at a time for the control loop.")
+    ] = 5,
+    camera: CameraOption = None,
 ) -> None:
-    """Control-loop rate of an agent (without and with rendering) and the runner's encounters/s."""
+    """Control-loop rate of an agent (without and with rendering), its time per stage, and the
+    runner's encounters/s."""
     from skydodge.bench.pipeline import run_pipeline_benchmark
     from skydodge.config import validate
+    from skydodge.envs.avoid import EnvConfig
     from skydodge.pipeline import AgentSpec
 
     spec = validate(AgentSpec, {"name": agent, "policy": policy}, "command-line options")
-    results = run_pipeline_benchmark(spec, suite_encounters=encounters, progress=True)
+    config = EnvConfig().with_camera(camera.value) if camera else EnvConfig()
+    results = run_pipeline_benchmark(
+        spec, loop_encounters, encounters, config=config, progress=True
+    )
     report_figures(results, f"skydodge bench pipeline — {agent}", json_out)
 
 

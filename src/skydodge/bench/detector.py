@@ -1,12 +1,18 @@
-"""``skydodge bench detector``: frames per second of every detector at 320×240, batch 1, CPU.
+"""``skydodge bench detector``: frames per second of every detector, batch 1, CPU.
 
-Figures (JSON keys), each the best of three timed windows on the same rendered frames:
+Figures (JSON keys), each the best of three timed windows on the same rendered frames, 320×240
+unless named otherwise:
 
 * ``fps_cnn_onnx`` / ``fps_cnn_torch`` — the shipped CNN on ONNX Runtime and on eager PyTorch;
 * ``fps_u2netp_onnx`` — the U²-NetP reference on ONNX Runtime (its speed does not depend on its
   weights, so untrained ones serve when none are shipped);
 * ``fps_sr``, ``fps_fg``, ``fps_ft``, ``fps_tophat`` — the classical baselines;
 * ``cnn_vs_u2netp`` — the ratio of the two ONNX figures, measured in the same run;
+* ``fps_cnn_<preset>`` — the CNN on ONNX Runtime on whole rendered frames of each camera preset
+  (``sim/presets.py``; ``-`` in a name becomes ``_``), greyscale where the preset is, tiled
+  where a frame exceeds the detector's ``max_pixels`` (``daa``); ``cnn_<preset>_vs_paper`` is
+  its ratio to ``paper``'s, their timed windows taken in turn; ``fps_cnn_daa_untiled`` is
+  ``daa`` in one run of the network (what tiling costs);
 * ``threads`` — the CPU threads each method may use (all of the machine's, as deployed).
 
 Every method sees the same frames, so a slow path in one cannot hide behind easier input.
@@ -67,8 +73,52 @@ def untrained_u2netp(folder: Path) -> Path:
     return path
 
 
-def run_detector_benchmark(seconds: float = 3.0, progress: bool = True) -> dict[str, float]:
-    """Every figure of the module docstring."""
+def camera_figures(seconds: float, cameras: list[str]) -> dict[str, float]:
+    """The CNN's frames/s on each camera preset's whole frames (module docstring)."""
+    from skydodge.bench.sim import encounter_scenes, interleaved_rates
+    from skydodge.envs.avoid import EnvConfig
+    from skydodge.sim.camera import PinholeCamera
+    from skydodge.sim.render import Renderer
+
+    scenes = encounter_scenes(4)
+    detector = make_method("cnn", backend="onnx")
+    by_camera = {}
+    for name in cameras:
+        config = EnvConfig(camera_preset=name)
+        renderer = Renderer(PinholeCamera(config.camera), config.render, seed=0)
+        by_camera[name] = [renderer.render(scene)[0] for scene in scenes]
+    works = {name: _one_frame(detector, images) for name, images in by_camera.items()}
+    if "daa" in by_camera:
+        from skydodge.perception.saliency.infer import LearnedSaliency
+
+        untiled = LearnedSaliency("cnn", default_weights("cnn"), "onnx", max_pixels=1 << 62)
+        works["daa_untiled"] = _one_frame(untiled, by_camera["daa"])
+    rates = interleaved_rates(works, seconds)
+    figures = {f"fps_cnn_{name.replace('-', '_')}": fps for name, fps in rates.items()}
+    for name in cameras:
+        if name != "paper":
+            figures[f"cnn_{name.replace('-', '_')}_vs_paper"] = rates[name] / rates["paper"]
+    return figures
+
+
+def _one_frame(method: SaliencyMethod, images: list[np.ndarray]):
+    turn = iter(range(1 << 62))
+
+    def work() -> int:
+        method.predict(images[next(turn) % len(images)])
+        return 1
+
+    return work
+
+
+def run_detector_benchmark(
+    seconds: float = 3.0, progress: bool = True, cameras: list[str] | None = None
+) -> dict[str, float]:
+    """Every figure of the module docstring; the presets' at ``cameras`` (default all; paper,
+    the ratios' reference, always)."""
+    from skydodge.sim.presets import CAMERA_PRESETS
+
+    cameras = ["paper", *(c for c in cameras or CAMERA_PRESETS if c != "paper")]
     images = frames()
     with tempfile.TemporaryDirectory() as folder:
         try:
@@ -88,5 +138,6 @@ def run_detector_benchmark(seconds: float = 3.0, progress: bool = True) -> dict[
         ):
             results[f"fps_{name}"] = fps(method, images, seconds)
     results["cnn_vs_u2netp"] = results["fps_cnn_onnx"] / results["fps_u2netp_onnx"]
+    results |= camera_figures(seconds, cameras)
     results["threads"] = float(os.cpu_count() or 1)
     return results

@@ -11,7 +11,9 @@ Figures (JSON keys):
 * ``encounters_per_s_1w`` / ``encounters_per_s_2w`` — encounters per second of the evaluation
   runner on an ``mc:N`` suite (agent and unequipped reference, in batches of the default size
   or half the suite, whichever is smaller) with one worker (in this process) and two (a local
-  process pool, its start-up included: what a user waits for).
+  process pool, its start-up included: what a user waits for); left out with
+  ``suite_encounters=0`` (the vision agent at the ``daa`` presets flies a suite in hours);
+* ``camera`` — the camera preset the loop saw (``--camera``; ``paper`` by default).
 
 Any agent can be measured (``--agent``); the control-loop figures use encounters of the reserved
 evaluation seed, so every agent sees the same frames.
@@ -79,7 +81,7 @@ def run_pipeline_benchmark(
     with Progress(transient=True, disable=not progress) as bar:
         task = bar.add_task(f"control loop of {agent.name}", total=3)
         results = control_loop(agent, loop_encounters, config)
-        for workers in (1, 2):
+        for workers in (1, 2) if suite_encounters else ():
             bar.update(task, advance=1, description=f"runner, {workers} worker(s)")
             results[f"encounters_per_s_{workers}w"] = runner_rate(run, suite_encounters, workers)
         bar.advance(task)
@@ -88,4 +90,5 @@ def run_pipeline_benchmark(
         "policy": display_path(agent.policy_path) if agent.policy_path else None,
         "suite_encounters": suite_encounters,
         "chunk": run.chunk,
+        "camera": config.camera_preset,
     }

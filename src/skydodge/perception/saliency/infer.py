@@ -16,6 +16,7 @@ An exported ``.onnx`` records the SHA-256 of the ``.pt`` it came from; loading i
 from __future__ import annotations
 
 import io
+import itertools
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
@@ -129,7 +130,8 @@ class LearnedSaliency(SaliencyMethod):
     a ``.onnx`` beside it is used when it is current). Images of any size are padded by
     reflection to multiples of :data:`STRIDE` and the map cropped back. Its size calibration
     (``size.py``) is the one beside the weights, if any; ``calibrated=False`` ignores it (to fit
-    a new one).
+    a new one). ``max_pixels`` bounds the pixels one run of the network sees: a larger frame
+    (the ``daa`` camera's 5 Mpx, whose activations take 1.5 GB) runs in tiles.
     """
 
     def __init__(
@@ -139,8 +141,10 @@ class LearnedSaliency(SaliencyMethod):
         backend: Backend = "auto",
         threads: int = 0,
         calibrated: bool = True,
+        max_pixels: int = 2**21,
     ):
         self.name = name
+        self.max_pixels = max_pixels
         weights = Path(weights)
         if backend == "auto":
             backend = "torch" if _cuda_available() and weights.suffix == ".pt" else "onnx"
@@ -163,13 +167,20 @@ class LearnedSaliency(SaliencyMethod):
         return self.predict_batch([image])[0]
 
     def predict_batch(self, images: Sequence[np.ndarray]) -> list[np.ndarray]:
-        """Images of one size run as one batch; mixed sizes run one by one."""
+        """Images of one size run as one batch; mixed sizes run one by one. A batch larger
+        than :attr:`max_pixels` runs in tiles (:func:`tiles`)."""
         images = [as_rgb(image) for image in images]
         if len({image.shape for image in images}) > 1:
             return [self.predict(image) for image in images]
         height, width = images[0].shape[:2]
-        saliency = self._run(network_input(images))[:, 0, :height, :width]
-        return list(saliency.astype(np.float32))
+        pixels = network_input(images)
+        if pixels.shape[0] * pixels.shape[2] * pixels.shape[3] <= self.max_pixels:
+            saliency = self._run(pixels)
+        else:
+            saliency = np.empty((pixels.shape[0], 1, *pixels.shape[2:]), np.float32)
+            for window, core, inner in tiles(pixels.shape[2:], self.max_pixels, TILE_HALO):
+                saliency[(..., *core)] = self._run(pixels[(..., *window)])[(..., *inner)]
+        return list(saliency[:, 0, :height, :width].astype(np.float32))
 
     def _run(self, pixels: np.ndarray) -> np.ndarray:
         if self.backend == "onnx":
@@ -178,6 +189,51 @@ class LearnedSaliency(SaliencyMethod):
 
         with torch.inference_mode():
             return self._network(torch.from_numpy(pixels).to(self._device)).cpu().numpy()
+
+
+TILE_HALO = 160  # px of context each side of a tile: covers the receptive field (maps within 2e-4)
+
+
+def tiles(
+    shape: tuple[int, int], max_pixels: int, halo: int
+) -> list[tuple[tuple[slice, slice], tuple[slice, slice], tuple[slice, slice]]]:
+    """Cut a (height, width) frame whose sides are multiples of STRIDE into a grid of tiles.
+
+    Each entry is ``(window, core, inner)``: the ``window`` of the frame one run sees (its
+    ``core`` plus up to ``halo`` pixels of context each side, clipped to the frame), the
+    ``core`` it fills in the output, and where that core sits ``inner`` the window. Cores
+    tile the frame exactly; their origins are multiples of STRIDE, so every tile sees the
+    network's stride grid as the whole frame does, and a tile's output equals the whole
+    frame's wherever the halo covers the receptive field.
+    """
+    height, width = shape
+    rows = cols = 1
+    while (-(-height // rows) + 2 * halo) * (-(-width // cols) + 2 * halo) > max_pixels:
+        if height / rows >= width / cols:
+            rows += 1
+        else:
+            cols += 1
+        if rows > height // STRIDE or cols > width // STRIDE:
+            raise PerceptionError(f"max_pixels={max_pixels} is too small for a {halo} px halo")
+    out = []
+    for top, bottom in _cuts(height, rows):
+        for left, right in _cuts(width, cols):
+            y0, x0 = max(0, top - halo), max(0, left - halo)
+            y1, x1 = min(height, bottom + halo), min(width, right + halo)
+            out.append(
+                (
+                    (slice(y0, y1), slice(x0, x1)),
+                    (slice(top, bottom), slice(left, right)),
+                    (slice(top - y0, bottom - y0), slice(left - x0, right - x0)),
+                )
+            )
+    return out
+
+
+def _cuts(length: int, parts: int) -> list[tuple[int, int]]:
+    """``parts`` spans covering ``range(length)``, their bounds on multiples of STRIDE."""
+    bounds = [round(length / STRIDE * i / parts) * STRIDE for i in range(parts + 1)]
+    return list(itertools.pairwise(bounds))
 
 
 def network_input(images: Sequence[np.ndarray]) -> np.ndarray:
