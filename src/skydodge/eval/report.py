@@ -341,16 +341,20 @@ def safety_section(results: Path, out: Path) -> Section:
             f"{results / 'safety' / 'mc1000_vision.json'}"
         )
         return missing("Safety", command)
-    suites: dict[str, list[tuple[Path, dict]]] = {}
+    suites: dict[tuple[str, str], list[tuple[Path, dict]]] = {}
     for path in files:
         summary = load_json(path)
         with reading([path], "a `skydodge eval` summary"):
             require(summary, "suite", "agent")
-        suites.setdefault(str(summary["suite"]), []).append((path, summary))
+        # A summary made before it named its camera was flown with the only one there was.
+        camera = str(summary.get("camera", "paper"))
+        suites.setdefault((str(summary["suite"]), camera), []).append((path, summary))
     parts, sources = [], list(files)
-    for suite, runs in suites.items():
+    for (suite, camera), runs in suites.items():
         rows = [safety_row(path, summary) for path, summary in runs]
-        parts.append(f"### Suite `{suite}`\n\n{markdown_table(SAFETY_HEADER, rows)}")
+        parts.append(
+            f"### Suite `{suite}`, camera `{camera}`\n\n{markdown_table(SAFETY_HEADER, rows)}"
+        )
         by_class = [row for path, summary in runs for row in class_rows(path, summary)]
         if by_class:
             parts.append(
@@ -371,11 +375,12 @@ def safety_section(results: Path, out: Path) -> Section:
                         f"{summary.get('encounters')} encounters: its figures are partial.*"
                     )
         if records:
-            slug = re.sub(r"[^A-Za-z0-9]+", "_", suite).strip("_") or "suite"
-            plot_miss_histogram(records, out / f"safety_{slug}_miss.png", suite)
-            plot_nmac_by_type(records, out / f"safety_{slug}_nmac_by_type.png", suite)
-            parts.append(f"![miss distance, {suite}](safety_{slug}_miss.png)")
-            parts.append(f"![NMAC rate by type, {suite}](safety_{slug}_nmac_by_type.png)")
+            name = suite if camera == "paper" else f"{suite} {camera}"
+            slug = re.sub(r"[^A-Za-z0-9]+", "_", name).strip("_") or "suite"
+            plot_miss_histogram(records, out / f"safety_{slug}_miss.png", name)
+            plot_nmac_by_type(records, out / f"safety_{slug}_nmac_by_type.png", name)
+            parts.append(f"![miss distance, {name}](safety_{slug}_miss.png)")
+            parts.append(f"![NMAC rate by type, {name}](safety_{slug}_nmac_by_type.png)")
     return Section("Safety", "\n\n".join(parts) + "\n", sources)
 
 

@@ -419,12 +419,14 @@ def run_suite(
 def summary(done: Run, suite: str, run: RunConfig, results: Path | None) -> dict:
     """The figures of an evaluation, as ``skydodge eval`` writes them (its ``--json``): which
     suite (``suite``: as the user named it) and agent, where the records are, the safety
-    figures of ``eval/metrics.py``, and this session's speed and time per stage."""
+    figures of ``eval/metrics.py``, and this session's speed and time per stage. The camera
+    preset is named, since the vision agent's figures are the camera's as much as its own."""
     policy = run.agent.policy_path
     return {
         "suite": suite,
         "agent": run.agent.name,
         "policy": display_path(policy) if policy else None,
+        "camera": run.env.camera_preset,
         "results": str(results) if results is not None else None,
         **summarise(done.results),
         "encounters_flown": done.flown,
