@@ -171,6 +171,47 @@ def sim_sight(
     console.print(f"wrote {json_out}")
 
 
+@sim_app.command("parallax")
+def sim_parallax(
+    json_out: Annotated[Path | None, typer.Option("--json", help="Figures to write.")] = None,
+    altitude: Annotated[
+        list[float] | None, typer.Option(help="Altitudes above flat ground, m (repeat).")
+    ] = None,
+    speed: Annotated[float, typer.Option(min=0.0, help="Ownship speed, m/s.")] = 25.0,
+    config: ConfigOption = None,
+    camera: CameraOption = None,
+) -> None:
+    """How far flat ground still moves between two frames once they are aligned for the
+    ownship's rotation (``perception/stabilise.py``): the parallax of its translation."""
+    from skydodge.envs.avoid import load_env_config
+    from skydodge.perception.stabilise import parallax_figures
+
+    settings = load_env_config(config, camera_name(camera))
+    altitudes = altitude or [30.0, 60.0, 120.0, 300.0, 600.0]
+    interval = 1.0 / settings.frame_rate_hz
+    figures = parallax_figures(settings.camera, interval, speed, altitudes)
+    title = (
+        f"ground parallax after stabilisation, {settings.camera_preset} camera, "
+        f"{speed:g} m/s, {interval:g} s a frame (pixels that see ground)"
+    )
+    shown = Table(title=title)
+    for column in ("altitude", "median px", "p95 px", "max px", "share ≥ 1 px"):
+        shown.add_column(column)
+    for name, row in figures.items():
+        shown.add_row(
+            name,
+            f"{row['median_px']:.2f}",
+            f"{row['p95_px']:.2f}",
+            f"{row['max_px']:.2f}",
+            f"{row['share_over_1px']:.0%}",
+        )
+    console.print(shown)
+    if json_out:
+        record = {"camera": settings.camera_preset, "speed": speed, "interval_s": interval}
+        atomic_write_text(json_out, json.dumps(record | {"by_altitude": figures}, indent=2))
+        console.print(f"wrote {json_out}")
+
+
 @sim_app.command("render")
 def sim_render(
     out: Annotated[Path, typer.Option(help="Video to write (.mp4 or .gif).")],
