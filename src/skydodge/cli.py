@@ -224,7 +224,7 @@ def sim_render(
 ) -> None:
     """Render one encounter, flown unequipped, with the ground-truth overlay."""
     from skydodge.envs.avoid import load_env_config
-    from skydodge.eval.video import write_video
+    from skydodge.eval.video import VideoWriter
     from skydodge.sim.encounters import load_spec, resolve_suite
     from skydodge.viz.flight import draw_flight
 
@@ -232,8 +232,8 @@ def sim_render(
         raise SkydodgeError("give exactly one of --suite or --spec")
     encounter = load_spec(spec) if spec else resolve_suite(suite)[index]
     settings = load_env_config(config, camera_name(camera))
-    flight = draw_flight(encounter, settings, seed=seed)
-    write_video(out, flight.frames, fps=settings.frame_rate_hz)
+    with VideoWriter(out, fps=settings.frame_rate_hz) as video:
+        flight = draw_flight(encounter, settings, video.append, seed=seed)
     print_summary(flight.summary(), encounter.name)
     console.print(f"wrote {out}")
 

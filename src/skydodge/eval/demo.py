@@ -28,7 +28,7 @@ from skydodge.rollout import Flight, Frame, fly
 from skydodge.sim.camera import PinholeCamera
 from skydodge.sim.encounters import EncounterSpec, GeneratorConfig, generate_suite
 from skydodge.sim.render import Renderer
-from skydodge.viz.demo import MAP_SIZE, draw_command, draw_flights
+from skydodge.viz.demo import draw_command, draw_flights
 from skydodge.viz.tracking import draw_tracking
 
 
@@ -46,7 +46,7 @@ def run_demo(
 ) -> dict[str, Any]:
     """Fly the demo (module docstring) on ``spec`` (default: :func:`demo_encounter` of
     ``seed``); write ``out/demo.mp4`` and ``out/frame.png``, and return the summary."""
-    from skydodge.eval.video import write_video
+    from skydodge.eval.video import VideoWriter
     from skydodge.perception.saliency.data import write_png
 
     config = (config or EnvConfig()).model_copy(update={"terminate_on_nmac": False})
@@ -61,26 +61,26 @@ def run_demo(
     agent = make_agent(AgentSpec(name="vision"), config)
     assert isinstance(agent, VisionAgent)
     flown: list[tuple[np.ndarray, np.ndarray]] = []
-    views: list[np.ndarray] = []
-    still, engaged = None, False
+    middle = len(straight) // 2  # the frame shown (or the last before it) if nothing is tracked
+    still, tracked, engaged = None, False, False
 
     def draw(frame: Frame) -> None:
-        nonlocal still, engaged
+        nonlocal still, tracked, engaged
         flown.append(frame.positions)
         if frame.action is None:  # the frame the flight ended in: the agent does not answer it
             return
         camera = draw_tracking(frame, agent.observer.maps[0], agent.observer.tracked, flown)
         draw_command(camera, frame.action, config)
         confirmed = agent.observer.tracked.tracker.confirmed[0]
-        if (still is None and confirmed) or (frame.engaged and not engaged):
-            still = camera  # the first track, then the moment the agent began to avoid
+        if (not tracked and confirmed) or (frame.engaged and not engaged):
+            still, tracked = camera, True  # the first track, then the moment it began to avoid
+        elif not tracked and len(flown) <= middle + 1:
+            still = camera
         engaged = frame.engaged
-        views.append(np.hstack([camera, draw_flights(flown, straight[: len(flown)])]))
+        video.append(np.hstack([camera, draw_flights(flown, straight[: len(flown)])]))
 
-    vision = fly(agent, [spec], [(0, seed)], config, renderer, draw)
-    write_video(out / "demo.mp4", views, fps=config.frame_rate_hz)
-    if still is None:  # never tracked: the middle of the flight
-        still = views[len(views) // 2][:, : views[0].shape[1] - MAP_SIZE]
+    with VideoWriter(out / "demo.mp4", fps=config.frame_rate_hz) as video:
+        vision = fly(agent, [spec], [(0, seed)], config, renderer, draw)
     write_png(out / "frame.png", np.hstack([still, draw_flights(flown, straight)]))
     return {
         "encounter": spec.name,

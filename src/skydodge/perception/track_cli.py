@@ -74,7 +74,7 @@ def track_run(
     """Fly one encounter unequipped and write its video: saliency overlay, candidate blobs,
     chosen blob, track with its 2-σ ellipse, predicted path and τ."""
     from skydodge.envs.avoid import load_env_config
-    from skydodge.eval.video import write_video
+    from skydodge.eval.video import VideoWriter
     from skydodge.perception.track_eval import EncounterDetector, SourceSpec, fly_unequipped
     from skydodge.perception.tracked import TrackedObserver
     from skydodge.sim.encounters import resolve_suite
@@ -88,18 +88,18 @@ def track_run(
     observer = TrackedObserver.for_env(
         settings, tracking, size_calibration=detecting.size_calibration
     )
-    frames, path = [], []
+    path = []
 
     def draw(frame) -> None:
         saliency = source(frame.image, frame.truth)
         roll, pitch, heading_offset = frame.attitude
         observer.observe_maps([saliency], [roll], [heading_offset], [pitch])
         path.append(frame.positions)
-        frames.append(draw_tracking(frame, saliency, observer, path))
+        video.append(draw_tracking(frame, saliency, observer, path))
 
-    fly_unequipped(spec, settings, seed + index, detecting.renderer, draw)
-    write_video(out, frames, fps=settings.frame_rate_hz)
-    console.print(f"wrote {out}: {len(frames)} frames of {spec.name}")
+    with VideoWriter(out, fps=settings.frame_rate_hz) as video:
+        fly_unequipped(spec, settings, seed + index, detecting.renderer, draw)
+    console.print(f"wrote {out}: {video.frames} frames of {spec.name}")
 
 
 @track_app.command("eval")

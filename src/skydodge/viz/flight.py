@@ -1,10 +1,12 @@
 """An encounter flown unequipped and drawn with its ground truth: what ``skydodge sim render``
 writes. Every frame is the camera view with the overlay of ``overlay.py`` (the truth's box and
-centre, the status text, the inset map of both flights)."""
+centre, the status text, the inset map of both flights), handed on as it is drawn (to a video
+writer), so that no flight holds its frames."""
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -21,10 +23,10 @@ from skydodge.viz.overlay import draw_overlay
 
 @dataclass
 class DrawnFlight:
-    """Every frame of one flight, drawn, and what the simulator knew at each."""
+    """What the simulator knew at each frame of one flight, and how many were drawn."""
 
     spec: EncounterSpec
-    frames: list[np.ndarray] = field(default_factory=list)
+    frames: int = 0
     infos: list[dict[str, Any]] = field(default_factory=list)
     wall_seconds: float = 0.0  # flying, rendering and drawing
 
@@ -45,22 +47,28 @@ class DrawnFlight:
             "min_separation_m": last["min_separation_m"],
             "first_visible_s": seen[0]["time_s"] if seen else None,
             "first_visible_range_m": seen[0]["range_m"] if seen else None,
-            "frames": len(self.frames),
+            "frames": self.frames,
             "duration_s": last["time_s"],
-            "frames_per_s": len(self.frames) / self.wall_seconds if self.wall_seconds else None,
+            "frames_per_s": self.frames / self.wall_seconds if self.wall_seconds else None,
         }
 
 
-def draw_flight(spec: EncounterSpec, config: EnvConfig, seed: int = 0) -> DrawnFlight:
-    """Fly ``spec`` straight on to its end (the rollout; camera noise from ``seed``) and draw
-    every frame with its ground truth."""
+def draw_flight(
+    spec: EncounterSpec,
+    config: EnvConfig,
+    on_drawn: Callable[[np.ndarray], None],
+    seed: int = 0,
+) -> DrawnFlight:
+    """Fly ``spec`` straight on to its end (the rollout; camera noise from ``seed``), draw
+    every frame with its ground truth and hand it to ``on_drawn``."""
     renderer = Renderer(PinholeCamera(config.camera), config.render, config.scenery_seed)
     flight, path = DrawnFlight(spec), []
     started = time.perf_counter()
 
     def draw(frame: Frame) -> None:
         path.append(frame.positions)
-        flight.frames.append(draw_overlay(frame.image, frame.truth, frame.info, path))
+        on_drawn(draw_overlay(frame.image, frame.truth, frame.info, path))
+        flight.frames += 1
         flight.infos.append(frame.info | {"mask_pixels": int(frame.truth.pixels)})
 
     fly_unequipped(spec, config, seed, renderer, draw)
