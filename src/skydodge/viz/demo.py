@@ -26,8 +26,10 @@ def draw_flights(
     vision: list[tuple[np.ndarray, np.ndarray]],
     unequipped: list[tuple[np.ndarray, np.ndarray]],
     size: int = MAP_SIZE,
+    label: str = "vision agent",
 ) -> np.ndarray:
-    """Top-down map (north up) of both flights so far: ownship equipped, unequipped, intruder."""
+    """Top-down map (north up) of both flights so far: ownship equipped (flown by ``label``),
+    unequipped, intruder."""
     canvas = np.full((size, size, 3), 24, np.uint8)
     own = np.array([p[0][:2] for p in vision])
     straight = np.array([p[0][:2] for p in unequipped])
@@ -41,16 +43,17 @@ def draw_flights(
         north = 0.5 - (ne[:, 0] - centre[0]) / span
         return np.round(np.column_stack([east, north]) * size).astype(np.int32)
 
-    for path, colour, label in (
+    paths = (
         (straight, UNEQUIPPED, "unequipped"),
-        (own, OWNSHIP, "vision agent"),
+        (own, OWNSHIP, label),
         (intruder, INTRUDER, "intruder"),
-    ):
+    )
+    for line, (path, colour, name) in enumerate(paths):
         pixels = to_pixels(path)
         cv2.polylines(canvas, [pixels], False, colour, 2, cv2.LINE_AA)
         cv2.circle(canvas, tuple(int(c) for c in pixels[-1]), 5, colour, -1, cv2.LINE_AA)
-        y = 20 + 18 * ("unequipped", "vision agent", "intruder").index(label)
-        cv2.putText(canvas, label, (10, y), cv2.FONT_HERSHEY_SIMPLEX, 0.5, colour, 1, cv2.LINE_AA)
+        y = 20 + 18 * line
+        cv2.putText(canvas, name, (10, y), cv2.FONT_HERSHEY_SIMPLEX, 0.5, colour, 1, cv2.LINE_AA)
     cv2.putText(
         canvas, f"{span:.0f} m across", (10, size - 10), cv2.FONT_HERSHEY_SIMPLEX, 0.5, TEXT, 1
     )
