@@ -1,0 +1,193 @@
+"""The cockpit's server without a browser: its messages, its files and its robustness (a bad
+message, a name that tries to leave the folder, a dropped connection, too many flights)."""
+
+import json
+import logging
+import time
+
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+
+from skydodge.cockpit.app import CockpitSettings, create_app
+from skydodge.cockpit.protocol import ProtocolError, parse_message
+from skydodge.cockpit.store import FlightStore
+from skydodge.control.demos import DemoRecorder, PilotInfo, load_demo
+from skydodge.sim.encounters import resolve_suite
+
+FLY = {"type": "fly", "encounter": {"suite": "smoke", "index": 0}, "name": "tester"}
+
+
+@pytest.fixture
+def cockpit(tmp_path):
+    settings = CockpitSettings(demos=tmp_path / "flights", max_flights=1, reattach_s=30)
+    with TestClient(create_app(settings)) as client:
+        yield client, tmp_path / "flights"
+
+
+def next_of(ws, kind: str) -> dict:
+    """The next message of ``kind`` (skipping frames and their images)."""
+    while True:
+        message = ws.receive_json()
+        if message["type"] in ("frame", "ended"):
+            ws.receive_bytes()
+        if message["type"] == kind:
+            return message
+
+
+def fly(ws, message: dict) -> dict:
+    """Start a flight: the state that says what flies."""
+    ws.send_text(json.dumps(message))
+    while "encounter" not in (state := next_of(ws, "state")):
+        pass
+    return state
+
+
+def frames(ws, count: int) -> list[dict]:
+    got = []
+    while len(got) < count:
+        message = ws.receive_json()
+        if message["type"] in ("frame", "ended"):
+            ws.receive_bytes()
+        if message["type"] == "frame":
+            got.append(message)
+    return got
+
+
+def test_health_page_and_options(cockpit):
+    client, _ = cockpit
+    assert client.get("/health").json() == {"status": "ok"}
+    assert "skydodge cockpit" in client.get("/").text
+    options = client.get("/api/options").json()
+    assert "smoke" in options["suites"] and options["frame_rate_hz"] == 10.0
+    assert {"human", "vision", "oracle", "geometric"} <= set(options["pilots"])
+
+
+@pytest.mark.parametrize(
+    "text, says",
+    [
+        ("not json", "not JSON"),
+        ('{"type": "launch"}', "does not match"),
+        ('{"type": "command", "heading": 2, "bank": 0}', "heading"),
+        ('{"type": "command", "heading": NaN, "bank": 0}', "heading"),
+        ('{"type": "fly", "encounter": {"suite": "../../etc", "index": 0}}', "suite"),
+        ('{"type": "fly", "encounter": {"intruder": "dragon", "seed": 1}}', "intruder"),
+        ('{"type": "pause", "extra": 1}', "extra"),
+        ('{"type": "replay", "name": "../secrets"}', "name"),
+        ('{"type": "pause"}' + " " * 5000, "at most"),
+    ],
+)
+def test_malformed_messages_are_refused_with_a_reason(text, says):
+    with pytest.raises(ProtocolError, match=says):
+        parse_message(text)
+
+
+def test_a_bad_message_is_answered_logged_and_the_connection_lives_on(cockpit, caplog):
+    client, _ = cockpit
+    with caplog.at_level(logging.WARNING, "skydodge.cockpit"), client.websocket_connect("/ws") as ws:
+        next_of(ws, "state")
+        ws.send_text("{oops")
+        assert "not JSON" in next_of(ws, "error")["message"]
+        ws.send_bytes(b"\x00\x01")
+        assert "binary" in next_of(ws, "error")["message"]
+        ws.send_text(json.dumps({"type": "pause"}))
+        assert "needs a flight" in next_of(ws, "error")["message"]
+        ws.send_text(json.dumps(FLY | {"encounter": {"suite": "smoke", "index": 99}}))
+        assert "past its end" in next_of(ws, "error")["message"]
+        assert fly(ws, FLY)["encounter"] == "smoke-00000"  # and a good one still flies
+        assert frames(ws, 2)[1]["index"] == 1
+    assert sum("not JSON" in record.message for record in caplog.records) == 1
+
+
+def test_names_from_the_page_never_become_paths(cockpit, tmp_path):
+    client, folder = cockpit
+    outside = tmp_path / "precious.npz"
+    outside.write_bytes(b"keep me")
+    for name in ("..%2Fprecious", "../precious", "%2E%2E%2Fprecious", "precious.npz", "a%2Fb"):
+        response = client.delete(f"/api/flights/{name}")
+        assert response.status_code == 404, name
+    assert outside.read_bytes() == b"keep me"
+    store = FlightStore(folder)
+    for name in ("../precious", "/etc/passwd", "..", "a/b", "x\\y", ""):
+        with pytest.raises(ProtocolError):
+            store.path(name)
+    with client.websocket_connect("/ws") as ws:
+        ws.send_text(json.dumps(FLY | {"pilot": "policy", "policy": "../precious.npz"}))
+        assert "fly.policy" in next_of(ws, "error")["message"]
+        ws.send_text(json.dumps(FLY | {"pilot": "policy", "policy": "precious.npz"}))
+        assert "no policy file" in next_of(ws, "error")["message"]  # only those listed
+
+
+def test_a_dropped_connection_pauses_the_flight_and_keeps_what_was_flown(cockpit):
+    client, folder = cockpit
+    app_cockpit = client.app.state.cockpit
+    with client.websocket_connect("/ws") as ws:
+        session = next_of(ws, "state")["session"]
+        name = fly(ws, FLY)["flight"]
+        ws.send_text(json.dumps({"type": "command", "heading": -0.5, "bank": 1.0, "seq": 1}))
+        flown = frames(ws, 12)
+    assert flown[-1]["seq"] == 1  # the command was flown before the drop
+    path = folder / f"{name}.npz"
+    for _ in range(100):  # the flight's thread saves when it pauses, at its next frame
+        if path.exists():
+            break
+        time.sleep(0.05)
+    demo = load_demo(path)
+    assert demo.truncated[-1] and not demo.terminated.any()
+    assert demo.meta.pilot.settings["ended"] == "disconnected"
+    assert len(demo) >= len(flown) - 1
+    assert np.allclose(demo.actions[-1], [-0.5, 1.0])
+    flight, _ = app_cockpit.detached[session]
+    paused_at = flight.frames
+    time.sleep(0.5)
+    assert flight.alive and flight.frames == paused_at  # paused, not flying on unseen
+
+    with client.websocket_connect("/ws") as ws:  # the page comes back and takes it over
+        assert next_of(ws, "state")["session"] != session
+        ws.send_text(json.dumps({"type": "attach", "session": session}))
+        assert next_of(ws, "state")["attached"]
+        ws.send_text(json.dumps({"type": "resume"}))
+        assert frames(ws, 3)[0]["index"] == paused_at
+
+
+def test_at_most_max_flights_fly_at_once(cockpit):
+    client, _ = cockpit
+    with client.websocket_connect("/ws") as first, client.websocket_connect("/ws") as second:
+        fly(first, FLY)
+        second.send_text(json.dumps(FLY))
+        assert "the most this server flies" in next_of(second, "error")["message"]
+
+
+def test_a_flight_taken_over_from_an_agent_is_recorded_as_mixed(cockpit):
+    client, folder = cockpit
+    with client.websocket_connect("/ws") as ws:
+        name = fly(ws, FLY | {"pilot": "geometric"})["flight"]
+        assert {message["flying"] for message in frames(ws, 5)} == {"geometric"}
+        ws.send_text(json.dumps({"type": "takeover"}))
+        ws.send_text(json.dumps({"type": "command", "heading": 0.4, "bank": 0.0, "seq": 7}))
+        while (message := frames(ws, 1)[0])["seq"] != 7:
+            pass
+        assert message["flying"] == "pilot" and message["psi_ref_deg"] == pytest.approx(36.0)
+    path = folder / f"{name}.npz"
+    for _ in range(100):
+        if path.exists():
+            break
+        time.sleep(0.05)
+    settings = load_demo(path).meta.pilot.settings
+    assert settings["mode"] == "mixed" and settings["agent"] == "geometric"
+    assert settings["took_over_at_step"] >= 5
+
+
+def test_a_flight_cut_short_is_a_well_formed_shorter_episode(tmp_path):
+    spec = resolve_suite("smoke").encounters[0]
+    recorder = DemoRecorder(PilotInfo(kind="human", name="x"), spec, np.zeros(9), 10.0)
+    for _ in range(4):
+        recorder.step([0.1, 0.2], np.ones(9), 0.5, False, False, {"min_separation_m": 300.0})
+    store = FlightStore(tmp_path)
+    store.save("cut", recorder, ended="server stopped")
+    demo = store.load("cut")
+    assert len(demo) == 4 and demo.truncated.tolist() == [False, False, False, True]
+    assert demo.meta.pilot.settings["ended"] == "server stopped"
+    assert [flight.outcome for flight in store.list()] == ["server stopped"]
+    store.delete("cut")
+    assert store.list() == []
