@@ -84,7 +84,10 @@ def test_malformed_messages_are_refused_with_a_reason(text, says):
 
 def test_a_bad_message_is_answered_logged_and_the_connection_lives_on(cockpit, caplog):
     client, _ = cockpit
-    with caplog.at_level(logging.WARNING, "skydodge.cockpit"), client.websocket_connect("/ws") as ws:
+    with (
+        caplog.at_level(logging.WARNING, "skydodge.cockpit"),
+        client.websocket_connect("/ws") as ws,
+    ):
         next_of(ws, "state")
         ws.send_text("{oops")
         assert "not JSON" in next_of(ws, "error")["message"]

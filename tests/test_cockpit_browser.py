@@ -1,0 +1,89 @@
+"""The cockpit in a real browser: headless Chromium flies an encounter with key presses that
+follow the scripted pilot's commands, and the server's recording shows the turn and trains.
+
+Chromium comes from the system's packages; without it the test is skipped with the command
+that installs it, except in CI (``.ci/run`` installs it and sets SKYDODGE_REQUIRE_BROWSER).
+"""
+
+import os
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from skydodge.cli import app
+from skydodge.cockpit.app import CockpitSettings
+from skydodge.cockpit.browser import browser_page, find_chromium, fly_in_page, scripted_plan, serve
+from skydodge.control.demos import load_demos
+from skydodge.control.train import training_env
+from skydodge.envs.avoid import STATE_FEATURES
+from skydodge.errors import SkydodgeError
+from skydodge.sim.encounters import resolve_suite
+
+HEADING = STATE_FEATURES.index("heading")
+INDEX = 1  # a smoke encounter the scripted pilot turns in
+
+
+def chromium_or_skip() -> None:
+    try:
+        find_chromium()
+    except SkydodgeError as missing:
+        if os.environ.get("SKYDODGE_REQUIRE_BROWSER"):
+            raise
+        pytest.skip(str(missing))
+
+
+@pytest.mark.slow
+def test_a_flight_by_key_presses_turns_as_commanded_and_its_recording_trains(tmp_path):
+    chromium_or_skip()
+    config = training_env()
+    spec = resolve_suite("smoke").encounters[INDEX]
+    planned, presses = scripted_plan(spec, config, seed=0)
+    assert presses and abs(planned[:, 0]).max() >= 0.5  # the pilot turns in this encounter
+    folder = tmp_path / "flights"
+    with serve(CockpitSettings(demos=folder)) as url, browser_page(url) as page:
+        outcome = fly_in_page(page, "smoke", INDEX, "playwright", presses, timeout_s=120)
+        assert page.inner_text("#hud-flying").startswith("pilot")
+        assert not page.is_hidden("#map")
+        page.wait_for_function("document.getElementById('flights').rows.length === 1")
+        page_flights = page.inner_text("#flights")  # listed with its outcome
+        latencies = page.evaluate("window.cockpit.latencies")
+
+    (demo,) = load_demos(folder)
+    assert demo.meta.pilot.name == "playwright" and demo.meta.encounter == spec
+    assert outcome["nmac"] == demo.meta.outcome.nmac and outcome["saved"] in page_flights
+    flown, turn = demo.actions, int(np.flatnonzero(planned[:, 0])[0])
+    assert len(latencies) >= sum(len(press.keys) for press in presses)  # each came back framed
+    # The command the server flew is the pilot's, a few frames late at most.
+    assert np.allclose(flown[:turn, 0], 0.0)
+    late = next(step for step in range(turn, len(flown)) if flown[step, 0] != 0.0) - turn
+    assert late <= 3
+    settled = turn + late + 1
+    commanded = planned[turn, 0]
+    assert flown[settled, 0] == pytest.approx(round(commanded / 0.05) * 0.05, abs=1e-6)
+    # And the aircraft turned that way, to the commanded heading.
+    heading_deg = demo.observations[:, HEADING] * 180
+    target_deg = flown[settled, 0] * config.max_heading_change_deg
+    assert np.sign(heading_deg[-1]) == np.sign(target_deg)
+    assert np.abs(heading_deg).max() == pytest.approx(abs(target_deg), abs=3.0)
+
+    run = tmp_path / "run"
+    settings = tmp_path / "train.toml"
+    settings.write_text(
+        'eval_suite = "smoke"\neval_every = 400\n[agent.rbf]\ncentres = [5, 3, 3]\n'
+    )
+    args = [
+        "policy",
+        "train",
+        "--demos",
+        folder,
+        "--steps",
+        600,
+        "--out",
+        run,
+        "--config",
+        settings,
+    ]
+    result = CliRunner().invoke(app, [str(arg) for arg in args])
+    assert result.exit_code == 0, result.output
+    assert (run / "policy.npz").exists()
