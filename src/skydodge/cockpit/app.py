@@ -62,6 +62,7 @@ class CockpitSettings(StrictModel):
     max_flights: int = Field(4, ge=1)
     reattach_s: float = Field(60.0, ge=0)
     threads: int = Field(1, ge=0, description="threads of an agent's networks (0: their default)")
+    frame_rate_hz: float | None = Field(None, gt=0, le=100, description="None: the camera's")
 
 
 class Cockpit:
@@ -70,7 +71,12 @@ class Cockpit:
     def __init__(self, settings: CockpitSettings) -> None:
         self.settings = settings
         # The env demonstrations are recorded in (control/train.py), through the chosen camera.
-        self.config = training_env().with_camera(settings.camera)
+        config = training_env().with_camera(settings.camera)
+        if settings.frame_rate_hz is not None:
+            config = config.model_validate(
+                config.model_dump() | {"frame_rate_hz": settings.frame_rate_hz}
+            )
+        self.config = config
         self.suites: dict[str, EncounterSuite] = {name: None for name in named_suites()}
         if settings.suite is not None:
             suite = resolve_suite(settings.suite)

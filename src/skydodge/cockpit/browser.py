@@ -14,10 +14,13 @@ from __future__ import annotations
 
 import shutil
 import socket
+import sys
+import tempfile
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -27,7 +30,7 @@ from skydodge.control.pilots import PilotConfig, ScriptedPilot
 from skydodge.control.record import fly_demo
 from skydodge.envs.avoid import EnvConfig
 from skydodge.errors import SkydodgeError
-from skydodge.sim.encounters import EncounterSpec
+from skydodge.sim.encounters import EncounterSpec, EncounterSuite, save_suite
 
 HEADING_STEP, BANK_STEP = 0.05, 0.1  # what one key press moves (cockpit.js)
 START = (0.0, 0.6)  # the page's command before the first press
@@ -117,9 +120,12 @@ def key_presses(actions: np.ndarray) -> list[Press]:
     return presses
 
 
-def fly_in_page(page, suite: str, index: int, name: str, presses: list[Press], timeout_s: float):
+def fly_in_page(
+    page, suite: str, index: int, name: str, presses: list[Press], timeout_s: float, photo=None
+):
     """Fly encounter ``index`` of ``suite`` through the page's form, pressing ``presses`` as
-    its frames come; the flight's outcome as the page got it."""
+    its frames come; the flight's outcome as the page got it. ``photo``: a (press, file) to
+    take a screenshot at."""
     page.check("input[name=source][value=suite]")
     page.select_option("#suite", suite)
     page.fill("#index", str(index))
@@ -130,7 +136,7 @@ def fly_in_page(page, suite: str, index: int, name: str, presses: list[Press], t
     timeout_ms = timeout_s * 1000
     page.wait_for_function("window.cockpit.last !== null", timeout=timeout_ms)
     page.focus("#view")
-    for press in presses:
+    for press in sorted(presses, key=lambda press: press.frame):
         page.wait_for_function(
             f"window.cockpit.ended !== null || window.cockpit.last.index >= {press.frame}",
             timeout=timeout_ms,
@@ -138,5 +144,72 @@ def fly_in_page(page, suite: str, index: int, name: str, presses: list[Press], t
         )
         for key in press.keys:
             page.keyboard.press(key)
+        if photo is not None and press is photo[0]:
+            page.screenshot(path=photo[1], full_page=True)
     page.wait_for_function("window.cockpit.ended !== null", timeout=timeout_ms)
     return page.evaluate("window.cockpit.ended")
+
+
+def record_in_browser(suite: EncounterSuite, folder, work, progress: bool = False) -> list[dict]:
+    """Fly every encounter of ``suite`` in the browser by the scripted pilot's key presses
+    (module docstring; encounter ``i``'s pilot seeded ``i``), recording each flight in
+    ``folder``; the outcomes as the page got them. ``work`` holds the suite's file."""
+    from rich.progress import track
+
+    from skydodge.control.train import training_env
+
+    suite_file = Path(work) / f"{suite.name}.json"
+    save_suite(suite, suite_file)
+    config = training_env()
+    outcomes = []
+    settings = CockpitSettings(suite=str(suite_file), demos=Path(folder))
+    with serve(settings) as url, browser_page(url) as page:
+        for index in track(
+            range(len(suite.encounters)), "flying in the browser", disable=not progress
+        ):
+            _, presses = scripted_plan(suite.encounters[index], config, seed=index)
+            outcomes.append(fly_in_page(page, suite.name, index, "keys", presses, timeout_s=120))
+    return outcomes
+
+
+def screenshots(folder: Path) -> list[Path]:
+    """The page flying (the scripted pilot's turn under way) and after the flight, as PNGs."""
+    from skydodge.control.train import training_env
+    from skydodge.sim.encounters import resolve_suite
+
+    spec = resolve_suite("smoke").encounters[1]
+    planned, presses = scripted_plan(spec, training_env(), seed=0)
+    turn = int(np.flatnonzero(planned[:, 0])[0])
+    flying, after = Path(folder) / "cockpit_flying.png", Path(folder) / "cockpit_after.png"
+    at = Press(turn + 25, ())  # a photo frame: the turn under way
+    with (
+        tempfile.TemporaryDirectory() as work,
+        serve(CockpitSettings(demos=Path(work))) as url,
+        browser_page(url) as page,
+    ):
+        fly_in_page(page, "smoke", 1, "scripted keys", [*presses, at], 120, photo=(at, flying))
+        page.wait_for_function("document.getElementById('flights').rows.length === 1")
+        page.screenshot(path=after, full_page=True)
+    return [flying, after]
+
+
+def main() -> None:
+    """``python -m skydodge.cockpit.browser record COUNT SEED OUT``: the encounters ``skydodge
+    demos record --count COUNT --seed SEED`` flies, flown in the browser instead;
+    ``… screenshots DIR``: the README's pictures of the page."""
+    from skydodge.control.train import training_env
+    from skydodge.sim.encounters import generate_suite
+
+    if sys.argv[1:2] == ["screenshots"]:
+        print("wrote", *screenshots(Path(sys.argv[2])))
+        return
+    count, seed, out = int(sys.argv[2]), int(sys.argv[3]), Path(sys.argv[4])
+    suite = generate_suite(f"demo{seed}", count, seed, training_env().generator)
+    with tempfile.TemporaryDirectory() as work:
+        outcomes = record_in_browser(suite, out, work, progress=True)
+    goals = sum(outcome["outcome"] == "goal" for outcome in outcomes)
+    print(f"flew {count} encounters in the browser, {goals} reached the goal; recorded in {out}")
+
+
+if __name__ == "__main__":
+    main()

@@ -175,7 +175,6 @@ class CockpitFlight:
         self.recorder: DemoRecorder | None = None
         self.path: list[tuple[np.ndarray, np.ndarray]] = []
         self.frames = 0  # sent so far
-        self.outcome: dict[str, Any] | None = None
         self.saved: str | None = None
         self._thread = threading.Thread(target=self._run, daemon=True, name="cockpit-flight")
         self._flown: np.ndarray | None = None
@@ -226,9 +225,9 @@ class CockpitFlight:
     def _on_frame(self, frame: Frame) -> None:
         self._record(frame)
         self.path.append(frame.positions)
-        view = self._draw(frame)
-        _, jpeg = cv2.imencode(".jpg", view[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
-        self.send(self._header(frame), jpeg.tobytes())
+        vision = self.inner if isinstance(self.inner, VisionAgent) else None
+        view = draw_view(frame, self.path, self.config, vision)
+        self.send(self._header(frame), encode_jpeg(view))
         self.frames += 1
         if frame.action is not None:
             self._keep_pace()
@@ -304,7 +303,7 @@ class CockpitFlight:
             spec, self.config, 0, None, lambda frame: straight.append(frame.positions)
         )
         nmac = self.config.volumes.of(spec.intruder.kind).nmac
-        self.outcome = {
+        outcome = {
             "type": "ended",
             "outcome": flight.outcome[0],
             "nmac": bool(flight.nmac[0]),
@@ -322,28 +321,9 @@ class CockpitFlight:
         flown = self.path[: len(straight)]
         picture = draw_flights(flown, straight[: len(flown)], label=label)
         _, png = cv2.imencode(".png", picture[..., ::-1])
-        self.send(self.outcome, png.tobytes())
+        self.send(outcome, png.tobytes())
 
     # -------------------------------------------------------------- what the page sees
-    def _draw(self, frame: Frame) -> np.ndarray:
-        """The camera with the truth's overlay, or the vision agent's tracking drawn on it,
-        and the command; scaled to :data:`VIEW_WIDTH`."""
-        width = frame.image.shape[1]
-        inner = self.inner
-        if isinstance(inner, VisionAgent) and frame.action is not None:
-            observer = inner.observer
-            view = draw_tracking(frame, observer.maps[0], observer.tracked, self.path)
-        else:
-            view = draw_overlay(
-                frame.image, frame.truth, frame.info, self.path, max(1, VIEW_WIDTH // width)
-            )
-        if frame.action is not None:
-            draw_command(view, frame.action, self.config)
-        if view.shape[1] != VIEW_WIDTH:
-            height = round(view.shape[0] * VIEW_WIDTH / view.shape[1])
-            view = cv2.resize(view, (VIEW_WIDTH, height), interpolation=cv2.INTER_AREA)
-        return view
-
     def _header(self, frame: Frame) -> dict[str, Any]:
         config, info = self.config, frame.info
         roll, _, heading = frame.attitude
@@ -370,3 +350,28 @@ class CockpitFlight:
             "speed": self.controls.speed,
             "ended": frame.action is None,
         }
+
+
+def draw_view(
+    frame: Frame, path: list, config: EnvConfig, vision: VisionAgent | None = None
+) -> np.ndarray:
+    """What the page shows of a frame: the camera with the truth's overlay, or with the vision
+    agent's tracking drawn on it, and the command; scaled to :data:`VIEW_WIDTH`."""
+    if vision is not None and frame.action is not None:
+        observer = vision.observer
+        view = draw_tracking(frame, observer.maps[0], observer.tracked, path)
+    else:
+        scale = max(1, VIEW_WIDTH // frame.image.shape[1])
+        view = draw_overlay(frame.image, frame.truth, frame.info, path, scale)
+    if frame.action is not None:
+        draw_command(view, frame.action, config)
+    if view.shape[1] != VIEW_WIDTH:
+        height = round(view.shape[0] * VIEW_WIDTH / view.shape[1])
+        view = cv2.resize(view, (VIEW_WIDTH, height), interpolation=cv2.INTER_AREA)
+    return view
+
+
+def encode_jpeg(view: np.ndarray) -> bytes:
+    """An RGB view as the JPEG the page decodes."""
+    _, jpeg = cv2.imencode(".jpg", view[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
+    return jpeg.tobytes()
