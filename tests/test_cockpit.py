@@ -8,6 +8,7 @@ import time
 import numpy as np
 import pytest
 from fastapi.testclient import TestClient
+from starlette.websockets import WebSocketDisconnect
 
 from skydodge.cockpit.app import CockpitSettings, create_app
 from skydodge.cockpit.protocol import ProtocolError, parse_message
@@ -119,6 +120,16 @@ def test_names_from_the_page_never_become_paths(cockpit, tmp_path):
         assert "fly.policy" in next_of(ws, "error")["message"]
         ws.send_text(json.dumps(FLY | {"pilot": "policy", "policy": "precious.npz"}))
         assert "no policy file" in next_of(ws, "error")["message"]  # only those listed
+
+
+def test_another_sites_page_cannot_open_the_flight_socket(cockpit):
+    client, _ = cockpit
+    with pytest.raises(WebSocketDisconnect) as refused:
+        with client.websocket_connect("/ws", headers={"origin": "http://evil.example"}):
+            pass
+    assert refused.value.code == 1008
+    with client.websocket_connect("/ws", headers={"origin": "http://testserver"}) as ws:
+        assert next_of(ws, "state")["session"]
 
 
 def test_a_dropped_connection_pauses_the_flight_and_keeps_what_was_flown(cockpit):

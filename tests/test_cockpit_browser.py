@@ -87,3 +87,17 @@ def test_a_flight_by_key_presses_turns_as_commanded_and_its_recording_trains(tmp
     result = CliRunner().invoke(app, [str(arg) for arg in args])
     assert result.exit_code == 0, result.output
     assert (run / "policy.npz").exists()
+
+
+def test_a_gamepads_stick_sets_the_heading_reference_the_server_flies(tmp_path):
+    chromium_or_skip()
+    with serve(CockpitSettings(demos=tmp_path)) as url, browser_page(url) as page:
+        page.select_option("#suite", "smoke")
+        page.click("#fly")
+        page.wait_for_function("window.cockpit.last !== null", timeout=60_000)
+        # A pad with its left stick half right, as the Gamepad API reports one.
+        page.evaluate("navigator.getGamepads = () => [{axes: [0.5, 0], buttons: []}]")
+        page.wait_for_function("window.cockpit.last.action[0] === 0.5", timeout=10_000)
+        assert page.inner_text("#hud-psi") == "+45.0"
+        page.evaluate("navigator.getGamepads = () => [{axes: [0.02, 0], buttons: []}]")
+        page.wait_for_function("window.cockpit.last.action[0] === 0", timeout=10_000)

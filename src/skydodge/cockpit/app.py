@@ -9,7 +9,10 @@ One connection is one session with at most one flight at a time, and the server 
 ``max_flights`` at once, each in its own simulator (``flight.py``). Every message is validated;
 a bad one is answered with an ``error`` message and logged, and the connection lives on. A
 connection that drops pauses its flight and saves what was flown; the page may take the flight
-back (``attach``) for ``reattach_s``, after which it is ended.
+back (``attach``) for ``reattach_s``, after which it is ended. A WebSocket is not bound by
+the browser's same-origin rule, so the server refuses one opened by another site's page (its
+``Origin`` is not this server), which could otherwise fly and record from any page the user
+visits.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from collections import deque
 from contextlib import asynccontextmanager
 from pathlib import Path
 from typing import Any
+from urllib.parse import urlsplit
 
 from fastapi import FastAPI, WebSocket, WebSocketDisconnect
 from fastapi.responses import FileResponse, JSONResponse
@@ -343,6 +347,11 @@ def create_app(settings: CockpitSettings | None = None) -> FastAPI:
 
     @app.websocket("/ws")
     async def connection(websocket: WebSocket) -> None:
+        origin = websocket.headers.get("origin")
+        if origin is not None and urlsplit(origin).netloc != websocket.headers.get("host"):
+            log.warning("refused a connection from the page of another site: %s", origin)
+            await websocket.close(code=1008)  # policy violation
+            return
         await websocket.accept()
         session = Session(websocket, cockpit)
         sender = asyncio.create_task(session.send_loop())

@@ -61,4 +61,4 @@ def cockpit_command(
         )
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     console.print(f"skydodge cockpit: http://{host}:{port}/  (recordings in {demos})")
-    uvicorn.run(app, host=host, port=port, log_level="warning")
+    uvicorn.run(app, host=host, port=port, log_level="warning", ws_max_size=1 << 16)
