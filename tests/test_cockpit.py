@@ -5,6 +5,7 @@ import json
 import logging
 import time
 
+import cv2
 import numpy as np
 import pytest
 from fastapi.testclient import TestClient
@@ -124,9 +125,12 @@ def test_names_from_the_page_never_become_paths(cockpit, tmp_path):
 
 def test_another_sites_page_cannot_open_the_flight_socket(cockpit):
     client, _ = cockpit
-    with pytest.raises(WebSocketDisconnect) as refused:
-        with client.websocket_connect("/ws", headers={"origin": "http://evil.example"}):
-            pass
+    evil = {"origin": "http://evil.example"}
+    with (
+        pytest.raises(WebSocketDisconnect) as refused,
+        client.websocket_connect("/ws", headers=evil),
+    ):
+        pass
     assert refused.value.code == 1008
     with client.websocket_connect("/ws", headers={"origin": "http://testserver"}) as ws:
         assert next_of(ws, "state")["session"]
@@ -205,3 +209,18 @@ def test_a_flight_cut_short_is_a_well_formed_shorter_episode(tmp_path):
     assert [flight.outcome for flight in store.list()] == ["server stopped"]
     store.delete("cut")
     assert store.list() == []
+
+
+def test_the_vision_agent_flies_live_with_its_tracking_drawn(cockpit):
+    client, _ = cockpit
+    with client.websocket_connect("/ws") as ws:
+        fly(ws, FLY | {"pilot": "vision"})
+        while (header := ws.receive_json())["type"] != "frame":
+            pass
+        jpeg = ws.receive_bytes()
+        assert header["flying"] == "vision" and header["psi_ref_deg"] == 0.0
+    view = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
+    assert view.shape == (480, 640, 3)
+    corner = view[-40:, :240].reshape(-1, 3).astype(int)  # BGR
+    yellow = (corner[:, 0] < 100) & (corner[:, 1] > 180) & (corner[:, 2] > 180)
+    assert yellow.sum() > 20  # the tracking panel's status line ("no track" …), in its yellow
