@@ -174,6 +174,8 @@ def test_at_most_max_flights_fly_at_once(cockpit):
         fly(first, FLY)
         second.send_text(json.dumps(FLY))
         assert "the most this server flies" in next_of(second, "error")["message"]
+        first.send_text(json.dumps({"type": "restart"}))  # a restart takes its own place
+        assert next_of(first, "state")["encounter"] == "smoke-00000"
 
 
 def test_a_flight_taken_over_from_an_agent_is_recorded_as_mixed(cockpit):

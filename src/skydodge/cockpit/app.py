@@ -102,8 +102,9 @@ class Cockpit:
         return sorted(p.name for p in folder.glob("*") if p.suffix in (".npz", ".zip"))
 
     def flying(self) -> int:
+        """Flights flying or paused; one told to stop no longer counts."""
         self.flights = {flight for flight in self.flights if flight.alive}
-        return len(self.flights)
+        return sum(not flight.controls.stopped for flight in self.flights)
 
     def options(self) -> dict[str, Any]:
         return {
@@ -137,11 +138,18 @@ class Session:
         self.loop = asyncio.get_running_loop()
         self.outbox: deque[tuple[dict, bytes | None]] = deque()
         self.ready = asyncio.Event()
+        self.closed = False
 
     # ---------------------------------------------------------------- sending
     def send(self, header: dict[str, Any], binary: bytes | None = None) -> None:
-        """Queue a message (from any thread): a frame may be dropped for a slow page."""
-        self.loop.call_soon_threadsafe(self._queue, header, binary)
+        """Queue a message (from any thread): a frame may be dropped for a slow page, and
+        everything once the connection has closed."""
+        if self.closed:
+            return
+        try:
+            self.loop.call_soon_threadsafe(self._queue, header, binary)
+        except RuntimeError:  # the event loop has closed under a flight: the server stops
+            self.closed = True
 
     def _queue(self, header: dict[str, Any], binary: bytes | None) -> None:
         if header["type"] == "frame":
@@ -287,7 +295,7 @@ class Session:
     def end_flight(self) -> None:
         """A new flight replaces this one: the one in progress ends, unsaved (a restart)."""
         if self.flight is not None and self.flight.alive:
-            self.flight.stop()
+            self.flight.stop()  # it ends within a frame: its place is free now
         self.flight = None
 
     def detach(self) -> None:
@@ -295,7 +303,6 @@ class Session:
         flight = self.flight
         if flight is None or not flight.alive:
             return
-        flight.send = lambda header, binary=None: None
         flight.pause(save="disconnected")
         cockpit = self.cockpit
 
@@ -373,6 +380,7 @@ def create_app(settings: CockpitSettings | None = None) -> FastAPI:
         except WebSocketDisconnect:
             pass
         finally:
+            session.closed = True
             session.detach()
             sender.cancel()
 
