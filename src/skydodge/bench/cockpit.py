@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import random
 import tempfile
@@ -104,6 +105,7 @@ def run_cockpit_benchmark(seconds: float) -> dict:
     return {
         "machine": f"{platform.node()}: {platform.processor() or platform.machine()}",
         "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+        "load_average_1min": os.getloadavg()[0],  # the machine is shared: how busy it was
         "view": "640x480 (paper camera 320x240 drawn at 2x)",
         "rate_10": page_run(10.0, seconds),
         "rate_30": page_run(30.0, seconds),

@@ -177,17 +177,18 @@ def screenshots(folder: Path) -> list[Path]:
     from skydodge.control.train import training_env
     from skydodge.sim.encounters import resolve_suite
 
-    spec = resolve_suite("smoke").encounters[1]
+    index = 10  # a light aircraft head-on
+    spec = resolve_suite("smoke").encounters[index]
     planned, presses = scripted_plan(spec, training_env(), seed=0)
     turn = int(np.flatnonzero(planned[:, 0])[0])
     flying, after = Path(folder) / "cockpit_flying.png", Path(folder) / "cockpit_after.png"
-    at = Press(turn + 25, ())  # a photo frame: the turn under way
+    at = Press(turn + 10, ())  # a photo frame: the turn under way
     with (
         tempfile.TemporaryDirectory() as work,
         serve(CockpitSettings(demos=Path(work))) as url,
         browser_page(url) as page,
     ):
-        fly_in_page(page, "smoke", 1, "scripted keys", [*presses, at], 120, photo=(at, flying))
+        fly_in_page(page, "smoke", index, "scripted keys", [*presses, at], 120, photo=(at, flying))
         page.wait_for_function("document.getElementById('flights').rows.length === 1")
         page.screenshot(path=after, full_page=True)
     return [flying, after]

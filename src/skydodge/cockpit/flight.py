@@ -177,7 +177,8 @@ class CockpitFlight:
         self.frames = 0  # sent so far
         self.saved: str | None = None
         self._thread = threading.Thread(target=self._run, daemon=True, name="cockpit-flight")
-        self._flown: np.ndarray | None = None
+        self._flown: np.ndarray | None = None  # the action into the next frame (recorded)
+        self._last_action = np.zeros(2)  # shown in the frame the flight ended in
         self._deadline = 0.0
 
     def start(self) -> None:
@@ -228,6 +229,8 @@ class CockpitFlight:
         vision = self.inner if isinstance(self.inner, VisionAgent) else None
         view = draw_view(frame, self.path, self.config, vision)
         self.send(self._header(frame), encode_jpeg(view))
+        if frame.action is not None:
+            self._last_action = frame.action
         self.frames += 1
         if frame.action is not None:
             self._keep_pace()
@@ -327,7 +330,7 @@ class CockpitFlight:
     def _header(self, frame: Frame) -> dict[str, Any]:
         config, info = self.config, frame.info
         roll, _, heading = frame.attitude
-        action = frame.action if frame.action is not None else np.zeros(2)
+        action = frame.action if frame.action is not None else self._last_action
         speed = self.plan.spec.ownship.airspeed
         if len(self.path) > 1:
             speed = float(np.linalg.norm(self.path[-1][0] - self.path[-2][0])) / config.dt

@@ -149,12 +149,12 @@ function endedFlight(outcome, blob) {
   const volume = outcome.nmac_volume;
   const verdict = outcome.nmac ? "NMAC" : "clear";
   $("outcome").textContent =
-    `${verdict} of the ${outcome.intruder}'s NMAC volume (${volume.horizontal_m.toFixed(0)} m ` +
-    `across, ${volume.vertical_m.toFixed(0)} m high): missed by ` +
-    `${outcome.min_horizontal_m.toFixed(0)} m horizontally, ` +
-    `${outcome.min_vertical_m.toFixed(0)} m vertically ` +
-    `(${outcome.min_separation_m.toFixed(0)} m; unequipped ` +
-    `${outcome.unequipped_min_separation_m.toFixed(0)} m), in ${outcome.duration_s.toFixed(1)} s` +
+    `${verdict}: closest ${outcome.min_horizontal_m.toFixed(0)} m horizontally and ` +
+    `${outcome.min_vertical_m.toFixed(0)} m vertically (${outcome.min_separation_m.toFixed(0)} m ` +
+    `apart); a ${outcome.intruder}'s NMAC is closer than ${volume.horizontal_m.toFixed(0)} m ` +
+    `and ${volume.vertical_m.toFixed(0)} m. Flown straight on: ` +
+    `${outcome.unequipped_min_separation_m.toFixed(0)} m` +
+    `${outcome.unequipped_nmac ? ", an NMAC" : ""}. ${outcome.duration_s.toFixed(1)} s` +
     (outcome.saved ? `; recorded as ${outcome.saved}.` : ".");
   $("map").src = URL.createObjectURL(blob);
   $("after").hidden = false;
