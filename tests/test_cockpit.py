@@ -3,9 +3,13 @@ message, a name that tries to leave the folder, a dropped connection, too many f
 
 import json
 import logging
+import socket
+import subprocess
+import sys
 import time
 
 import cv2
+import httpx
 import numpy as np
 import pytest
 from fastapi.testclient import TestClient
@@ -226,3 +230,71 @@ def test_the_vision_agent_flies_live_with_its_tracking_drawn(cockpit):
     corner = view[-40:, :240].reshape(-1, 3).astype(int)  # BGR
     yellow = (corner[:, 0] < 100) & (corner[:, 1] > 180) & (corner[:, 2] > 180)
     assert yellow.sum() > 20  # the tracking panel's status line ("no track" …), in its yellow
+
+
+def test_a_recorded_flight_replays_its_actions(tmp_path):
+    folder = tmp_path / "flights"
+    settings = CockpitSettings(demos=folder, max_flights=2)  # the first, detached, keeps one
+    with TestClient(create_app(settings)) as client:
+        replay_a_dropped_flight(client, folder)
+
+
+def replay_a_dropped_flight(client, folder):
+    with client.websocket_connect("/ws") as ws:
+        name = fly(ws, FLY)["flight"]
+        frames(ws, 3)
+        ws.send_text(json.dumps({"type": "command", "heading": 0.3, "bank": -0.2, "seq": 1}))
+        while frames(ws, 1)[0]["seq"] != 1:
+            pass
+        frames(ws, 3)
+    path = folder / f"{name}.npz"
+    for _ in range(100):
+        if path.exists():
+            break
+        time.sleep(0.05)
+    recorded = load_demo(path).actions
+    listed = client.get("/api/flights").json()
+    assert [flight["name"] for flight in listed] == [name]
+    with client.websocket_connect("/ws") as ws:
+        assert fly(ws, {"type": "replay", "name": name})["pilot"] == "replay"
+        replayed = [header["action"] for header in frames(ws, len(recorded))]
+    assert np.allclose(replayed, recorded, atol=1e-6)
+    assert client.delete(f"/api/flights/{name}").status_code == 200
+    assert client.get("/api/flights").json() == []
+
+
+def this_machines_other_address() -> str | None:
+    """An address of this machine that is not the loopback, if it has one (no packet sent)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as udp:
+        try:
+            udp.connect(("10.255.255.255", 1))
+        except OSError:
+            return None
+        address = udp.getsockname()[0]
+    return None if address.startswith("127.") else address
+
+
+def test_the_command_serves_health_on_localhost_only(tmp_path):
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    command = [sys.executable, "-m", "skydodge.cli", "cockpit", "--port", str(port)]
+    server = subprocess.Popen(
+        [*command, "--demos", str(tmp_path)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT
+    )
+    try:
+        for _ in range(200):
+            try:
+                answer = httpx.get(f"http://127.0.0.1:{port}/health", timeout=1)
+                break
+            except httpx.TransportError:
+                time.sleep(0.1)
+        assert answer.json() == {"status": "ok"}
+        other = this_machines_other_address()
+        if other is not None:  # not listening there
+            with pytest.raises(OSError), socket.create_connection((other, port), timeout=1):
+                pass
+    finally:
+        server.terminate()
+        printed = server.communicate(timeout=10)[0].decode()
+    assert f"http://127.0.0.1:{port}/" in printed and "warning" not in printed

@@ -81,7 +81,8 @@ class Cockpit:
                 config.model_dump() | {"frame_rate_hz": settings.frame_rate_hz}
             )
         self.config = config
-        self.suites: dict[str, EncounterSuite] = {name: None for name in named_suites()}
+        # The suites offered, each read when first flown.
+        self.suites: dict[str, EncounterSuite | None] = dict.fromkeys(named_suites())
         if settings.suite is not None:
             suite = resolve_suite(settings.suite)
             self.suites[suite.name] = suite
@@ -110,8 +111,6 @@ class Cockpit:
         return {
             "camera": self.settings.camera,
             "frame_rate_hz": self.config.frame_rate_hz,
-            "max_heading_change_deg": self.config.max_heading_change_deg,
-            "max_bank_deg": float(self.config.airframe.max_bank * 180 / 3.141592653589793),
             "suites": list(self.suites),
             "intruders": [kind.value for kind in IntruderKind],
             "pilots": list(protocol.PILOTS),
