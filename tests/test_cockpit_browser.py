@@ -101,3 +101,21 @@ def test_a_gamepads_stick_sets_the_heading_reference_the_server_flies(tmp_path):
         assert page.inner_text("#hud-psi") == "+45.0"
         page.evaluate("navigator.getGamepads = () => [{axes: [0.02, 0], buttons: []}]")
         page.wait_for_function("window.cockpit.last.action[0] === 0", timeout=10_000)
+
+
+def test_the_page_takes_its_flight_back_after_the_connection_drops(tmp_path):
+    chromium_or_skip()
+    with serve(CockpitSettings(demos=tmp_path)) as url, browser_page(url) as page:
+        page.select_option("#suite", "smoke")
+        page.click("#fly")
+        page.wait_for_function("window.cockpit.last !== null && window.cockpit.last.index > 5")
+        session = page.evaluate("window.cockpit.session")
+        page.evaluate("window.cockpit.socket.close()")  # as a network drop would
+        page.wait_for_function("window.cockpit.paused === true", timeout=15_000)
+        assert page.evaluate("window.cockpit.session") == session
+        assert page.inner_text("#pause") == "resume"
+        (kept,) = tmp_path.glob("*.npz")  # what was flown, saved when it paused
+        seen = page.evaluate("window.cockpit.last.index")
+        page.click("#pause")  # resume
+        page.wait_for_function(f"window.cockpit.last.index > {seen + 3}", timeout=10_000)
+    assert kept.exists()

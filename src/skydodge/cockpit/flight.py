@@ -265,6 +265,7 @@ class CockpitFlight:
         else:
             self._deadline = time.perf_counter()  # late (a slow frame): do not rush to catch up
         if not controls.running.is_set():
+            self._save_if_asked()
             self.send({"type": "state", "paused": True}, None)
             while not controls.running.wait(0.05):  # a pause may ask to save at any time
                 self._save_if_asked()

@@ -13,6 +13,7 @@ a well-formed demonstration of a shorter episode (``control/demos.py``).
 
 from __future__ import annotations
 
+import logging
 import re
 import time
 from dataclasses import dataclass
@@ -22,6 +23,7 @@ from skydodge.cockpit.protocol import FLIGHT_NAME, ProtocolError, safe_name
 from skydodge.control import ControlError
 from skydodge.control.demos import Demo, DemoRecorder, load_demo, save_demo
 
+log = logging.getLogger("skydodge.cockpit")
 _NAME = re.compile(f"^{FLIGHT_NAME}$")
 
 
@@ -81,7 +83,8 @@ class FlightStore:
         for path in sorted(self.folder.glob("*.npz"), reverse=True):
             try:
                 demo = load_demo(path)
-            except (ControlError, OSError):
+            except (ControlError, OSError) as unreadable:
+                log.warning("skipped %s: %s", path.name, unreadable)
                 continue
             meta, settings = demo.meta, demo.meta.pilot.settings
             outcome = "nmac" if meta.outcome.nmac else "goal" if meta.outcome.goal else "clear"
