@@ -35,6 +35,15 @@ def cockpit_command(
         "out/cockpit"
     ),
     max_flights: Annotated[int, typer.Option(min=1, help="Flights flown at once, at most.")] = 4,
+    frame_rate: Annotated[
+        float | None,
+        typer.Option(
+            min=1,
+            max=100,
+            help="The sim's frames per second (default: the camera's 10); flights are recorded "
+            "at it, and `policy train` learns at its own env's (10 unless its config says).",
+        ),
+    ] = None,
 ) -> None:
     """Fly encounters by hand in the browser, record them as demonstrations, watch any agent.
 
@@ -50,7 +59,13 @@ def cockpit_command(
 
     settings = validate(
         CockpitSettings,
-        {"camera": camera.value, "suite": suite, "demos": demos, "max_flights": max_flights},
+        {
+            "camera": camera.value,
+            "suite": suite,
+            "demos": demos,
+            "max_flights": max_flights,
+            "frame_rate_hz": frame_rate,
+        },
         "command-line options",
     )
     app = create_app(settings)
