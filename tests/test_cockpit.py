@@ -13,6 +13,9 @@ import httpx
 import numpy as np
 import pytest
 from fastapi.testclient import TestClient
+from hypothesis import given
+from hypothesis import settings as run_with
+from hypothesis import strategies as st
 from starlette.websockets import WebSocketDisconnect
 
 from skydodge.cockpit.app import CockpitSettings, create_app
@@ -86,6 +89,31 @@ def test_health_page_and_options(cockpit):
 def test_malformed_messages_are_refused_with_a_reason(text, says):
     with pytest.raises(ProtocolError, match=says):
         parse_message(text)
+
+
+JSON = st.recursive(
+    st.none() | st.booleans() | st.floats() | st.integers() | st.text(max_size=20),
+    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=10), inner),
+    max_leaves=12,
+)
+TYPES = st.sampled_from(["fly", "command", "replay", "attach", "speed", "pause", "x"])
+
+
+@given(
+    st.text(max_size=200)
+    | JSON.map(json.dumps)
+    | st.dictionaries(st.just("type"), TYPES).flatmap(
+        lambda head: st.dictionaries(st.text(max_size=10), JSON).map(
+            lambda rest: json.dumps(rest | head)
+        )
+    )
+)
+@run_with(max_examples=300, deadline=None)
+def test_any_text_is_a_message_or_one_protocol_error(text):
+    try:
+        parse_message(text)
+    except ProtocolError as error:
+        assert str(error)
 
 
 def test_a_bad_message_is_answered_logged_and_the_connection_lives_on(cockpit, caplog):
