@@ -201,9 +201,11 @@ def main() -> None:
     from skydodge.control.train import training_env
     from skydodge.sim.encounters import generate_suite
 
-    if sys.argv[1:2] == ["screenshots"]:
+    if sys.argv[1:2] == ["screenshots"] and len(sys.argv) == 3:
         print("wrote", *screenshots(Path(sys.argv[2])))
         return
+    if sys.argv[1:2] != ["record"] or len(sys.argv) != 5:
+        raise SystemExit(main.__doc__)
     count, seed, out = int(sys.argv[2]), int(sys.argv[3]), Path(sys.argv[4])
     suite = generate_suite(f"demo{seed}", count, seed, training_env().generator)
     with tempfile.TemporaryDirectory() as work:
