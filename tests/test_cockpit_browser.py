@@ -1,11 +1,16 @@
 """The cockpit in a real browser: headless Chromium flies an encounter with key presses that
 follow the scripted pilot's commands, and the server's recording shows the turn and trains.
 
-Chromium comes from the system's packages; without it the test is skipped with the command
-that installs it, except in CI (``.ci/run`` installs it and sets SKYDODGE_REQUIRE_BROWSER).
+Chromium comes from the system's packages. Where it is missing, the first browser test installs
+it with apt-get when it may (as root, or with password-less sudo), so that the README's test
+command runs these tests on a fresh machine as CI does; elsewhere they are skipped with the
+command that installs it.
 """
 
+import functools
 import os
+import shutil
+import subprocess
 
 import numpy as np
 import pytest
@@ -28,9 +33,26 @@ def chromium_or_skip() -> None:
     try:
         find_chromium()
     except SkydodgeError as missing:
-        if os.environ.get("SKYDODGE_REQUIRE_BROWSER"):
-            raise
-        pytest.skip(str(missing))
+        if not install_chromium():
+            pytest.skip(str(missing))
+        find_chromium()
+
+
+@functools.cache
+def install_chromium() -> bool:
+    """Install the system's Chromium with apt-get, once a session; False where it may not."""
+    if shutil.which("apt-get") is None:
+        return False
+    if os.geteuid() == 0:
+        prefix = []
+    elif shutil.which("sudo") and subprocess.run(["sudo", "-n", "true"]).returncode == 0:
+        prefix = ["sudo", "-n"]
+    else:
+        return False
+    environment = os.environ | {"DEBIAN_FRONTEND": "noninteractive"}
+    for command in (["apt-get", "update", "-qq"], ["apt-get", "install", "-y", "-qq", "chromium"]):
+        subprocess.run(prefix + command, check=True, env=environment, timeout=900)
+    return True
 
 
 @pytest.mark.slow

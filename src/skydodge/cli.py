@@ -315,6 +315,17 @@ def bench_detector(
     report_figures(results, "skydodge bench detector", json_out)
 
 
+@bench_app.command("cockpit")
+def bench_cockpit(
+    json_out: Annotated[Path | None, typer.Option("--json", help="Write the figures here.")] = None,
+    seconds: Annotated[float, typer.Option(min=1.0, help="Length of each flight.")] = 20.0,
+) -> None:
+    """Frames/s drawn in a headless browser and key-to-frame latency of the cockpit, 640×480."""
+    from skydodge.bench.cockpit import run_cockpit_benchmark
+
+    report_figures(run_cockpit_benchmark(seconds), "skydodge bench cockpit", json_out)
+
+
 @bench_app.command("pipeline")
 def bench_pipeline(
     json_out: Annotated[Path | None, typer.Option("--json", help="Write the figures here.")] = None,

@@ -1,7 +1,7 @@
 """The cockpit's speed as a person at the page sees it: frames/s drawn in the browser and the
 time from a key press to the first frame drawn with its command, at 640 × 480.
 
-``python -m skydodge.bench.cockpit [--json OUT] [--seconds S]`` serves the cockpit, opens it in
+``skydodge bench cockpit [--json OUT] [--seconds S]`` serves the cockpit, opens it in
 headless Chromium (``cockpit/browser.py``), flies an encounter by hand and presses a heading
 key at random moments (0.25–0.5 s apart, left and right in turn). Two runs: the sim at the
 paper camera's 10 frames/s, and at 30 frames/s, which a frame rate of the sim must reach for the
@@ -20,8 +20,6 @@ page to show 20 frames/s and more. The figures (JSON keys, per run ``rate_<hz>``
 
 from __future__ import annotations
 
-import argparse
-import json
 import os
 import platform
 import random
@@ -34,7 +32,6 @@ import numpy as np
 from skydodge.cockpit.app import CockpitSettings
 from skydodge.cockpit.browser import browser_page, serve
 from skydodge.cockpit.flight import draw_view, encode_jpeg
-from skydodge.config import atomic_write_text
 from skydodge.control.train import training_env
 from skydodge.perception.track_eval import fly_unequipped
 from skydodge.sim.camera import PinholeCamera
@@ -111,18 +108,3 @@ def run_cockpit_benchmark(seconds: float) -> dict:
         "rate_30": page_run(30.0, seconds),
         **server_frame_ms(),
     }
-
-
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--json", type=Path, help="write the figures here")
-    parser.add_argument("--seconds", type=float, default=20.0, help="of each run")
-    arguments = parser.parse_args()
-    results = run_cockpit_benchmark(arguments.seconds)
-    print(json.dumps(results, indent=2))
-    if arguments.json:
-        atomic_write_text(arguments.json, json.dumps(results, indent=2) + "\n")
-
-
-if __name__ == "__main__":
-    main()
