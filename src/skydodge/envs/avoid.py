@@ -216,6 +216,20 @@ def make_ownship(config: EnvConfig) -> OwnshipModel:
     return KinematicOwnship(config.airframe)
 
 
+def action_references(
+    action: np.ndarray, mission_heading: np.ndarray, config: EnvConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """Normalised actions (N, 2) → ``(ψ_ref, φ_ref)`` (rad, module docstring), for the task and
+    for anything that sends the action to an autopilot (``companion/``)."""
+    if not np.all(np.isfinite(action)):
+        raise EnvError(f"actions must be finite, got {np.asarray(action).tolist()}")
+    action = np.clip(action, -1.0, 1.0)
+    # Not wrapped: the autopilot takes the heading error the short way round.
+    heading_ref = mission_heading + action[:, 0] * np.radians(config.max_heading_change_deg)
+    bank_ref = 0.5 * (action[:, 1] + 1.0) * config.airframe.max_bank
+    return heading_ref, bank_ref
+
+
 class AvoidTask:
     """The batched task: actions → references, reward, termination, state observation."""
 
@@ -265,15 +279,7 @@ class AvoidTask:
     def references(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Map normalised actions (N, 2) to ``(ψ_ref, φ_ref)`` (module docstring)."""
         action = np.asarray(action, dtype=float).reshape(self.num, 2)
-        if not np.all(np.isfinite(action)):
-            raise EnvError(f"actions must be finite, got {action.tolist()}")
-        action = np.clip(action, -1.0, 1.0)
-        # Not wrapped: the autopilot takes the heading error the short way round.
-        heading_ref = self.world.mission_heading + action[:, 0] * np.radians(
-            self.config.max_heading_change_deg
-        )
-        bank_ref = 0.5 * (action[:, 1] + 1.0) * self.config.airframe.max_bank
-        return heading_ref, bank_ref
+        return action_references(action, self.world.mission_heading, self.config)
 
     def step(self, action: np.ndarray):
         """Advance every encounter one frame; returns obs, reward, terminated, truncated, goal."""

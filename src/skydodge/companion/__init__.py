@@ -1,0 +1,1 @@
+"""The avoider on a companion computer (video in, MAVLink out) and a simulated vehicle for it."""

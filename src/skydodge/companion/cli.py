@@ -1,0 +1,126 @@
+"""``skydodge fly`` (the avoider on a companion computer) and ``skydodge sitl`` (a simulated
+vehicle for it). Heavy imports happen inside the commands, so ``skydodge --help`` stays fast."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from skydodge.config import atomic_write_text
+from skydodge.errors import SkydodgeError
+from skydodge.sim.presets import CAMERA_HELP, CameraName
+
+
+def fly_command(
+    video: Annotated[
+        str, typer.Option(help="Video file, http:// or rtsp:// stream, or V4L2 device.")
+    ],
+    mavlink: Annotated[
+        str | None,
+        typer.Option(help="pymavlink endpoint of the autopilot (e.g. udpout:127.0.0.1:14550)."),
+    ] = None,
+    camera: Annotated[CameraName | None, typer.Option(help=CAMERA_HELP)] = None,
+    intrinsics: Annotated[
+        Path | None,
+        typer.Option(
+            help="TOML with the camera's [camera] width, height, hfov_deg (an env config)."
+        ),
+    ] = None,
+    dry_run: Annotated[bool, typer.Option(help="Log every command, send none.")] = False,
+    record: Annotated[
+        Path | None, typer.Option(help="Folder for the annotated video and the JSONL log.")
+    ] = None,
+    json_out: Annotated[Path | None, typer.Option("--json", help="Summary to write.")] = None,
+    stale_age: Annotated[
+        float, typer.Option(min=0.01, help="Oldest frame or attitude commanded on (s).")
+    ] = 0.25,
+    heartbeat_timeout: Annotated[
+        float, typer.Option(min=0.1, help="Vehicle heartbeat timeout (s).")
+    ] = 2.0,
+    max_rate: Annotated[float, typer.Option(min=0.1, help="Most commands a second.")] = 20.0,
+    connect_timeout: Annotated[
+        float, typer.Option(min=0.1, help="How long to wait for the first heartbeat (s).")
+    ] = 10.0,
+) -> None:
+    """The avoider as a companion-computer process: video in, MAVLink out (ArduPlane GUIDED).
+
+    Without --mavlink it flies nothing (a dry run on a video, the attitude from image
+    registration).
+    """
+    from skydodge.companion.fly import fly
+    from skydodge.companion.guard import GuardConfig
+    from skydodge.envs.avoid import load_env_config
+
+    if mavlink is None and not dry_run:
+        raise SkydodgeError("give --mavlink ENDPOINT, or --dry-run to run on the video alone")
+    env = load_env_config(intrinsics, camera.value if camera else None)
+    guard = GuardConfig(
+        stale_age_s=stale_age, heartbeat_timeout_s=heartbeat_timeout, max_rate_hz=max_rate
+    )
+    summary = fly(video, mavlink, env, guard, dry_run, record, connect_timeout)
+    if json_out is not None:
+        atomic_write_text(json_out, json.dumps(summary, indent=2))
+    print(json.dumps(summary), flush=True)
+
+
+def sitl_command(
+    spec: Annotated[Path | None, typer.Option(help="An encounter spec (.json).")] = None,
+    suite: Annotated[str | None, typer.Option(help="Shipped suite name or suite file.")] = None,
+    index: Annotated[int, typer.Option(min=0, help="Encounter index in the suite.")] = 0,
+    camera: Annotated[CameraName | None, typer.Option(help=CAMERA_HELP)] = None,
+    backend: Annotated[str, typer.Option(help="Ownship dynamics: jsbsim or kinematic.")] = "jsbsim",
+    speed: Annotated[float, typer.Option(min=0.1, max=10, help="Times real time.")] = 1.0,
+    mode: Annotated[str, typer.Option(help="ArduPlane mode to start in.")] = "AUTO",
+    cut: Annotated[
+        list[str] | None,
+        typer.Option(help="Cut video or mavlink at simulated seconds: KIND@START[-END]."),
+    ] = None,
+    seed: Annotated[int, typer.Option(help="Camera noise seed.")] = 0,
+    json_out: Annotated[Path | None, typer.Option("--json", help="Outcome to write.")] = None,
+) -> None:
+    """A simulated vehicle: JSBSim ownship flying an encounter, its camera as MJPEG over HTTP
+    and a MAVLink endpoint, both on 127.0.0.1 (printed as `video: URL` and `mavlink: ENDPOINT`)."""
+    from skydodge.companion.mavlink import MODE_NAMES
+    from skydodge.companion.sitl import Cut, run_sitl
+    from skydodge.config import validate
+    from skydodge.envs.avoid import EnvConfig
+    from skydodge.sim.encounters import load_spec, resolve_suite
+
+    if (suite is None) == (spec is None):
+        raise SkydodgeError("give exactly one of --spec or --suite (with --index)")
+    if spec is not None:
+        encounter = load_spec(spec)
+    else:
+        encounters = resolve_suite(suite)
+        if index >= len(encounters):
+            raise SkydodgeError(
+                f"--index {index}: suite {suite!r} has {len(encounters)} encounters"
+            )
+        encounter = encounters[index]
+    modes = {name: number for number, name in MODE_NAMES.items()}
+    if mode.upper() not in modes:
+        raise SkydodgeError(f"--mode {mode!r}: not an ArduPlane mode ({', '.join(modes)})")
+    fields = {
+        "backend": backend,
+        "terminate_on_nmac": False,  # fly on through an NMAC to the true miss, as the demo does
+        "generator": {"ownship_airspeed": encounter.ownship.airspeed},
+    }
+    if camera is not None:
+        fields["camera_preset"] = camera.value
+    config = validate(EnvConfig, fields, f"the SITL vehicle for {encounter.name}")
+    cuts = [Cut.parse(text) for text in cut or []]
+    outcome = run_sitl(
+        encounter,
+        config,
+        speed,
+        modes[mode.upper()],
+        cuts,
+        seed,
+        announce=lambda line: print(line, flush=True),
+    )
+    if json_out is not None:
+        atomic_write_text(json_out, json.dumps(outcome, indent=2))
+    print(json.dumps(outcome), flush=True)

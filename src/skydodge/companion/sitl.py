@@ -1,0 +1,332 @@
+"""``skydodge sitl``: a simulated vehicle for the companion's loop, speaking only video and
+MAVLink, so that a bench autopilot or a real aircraft can take its place.
+
+The encounter is flown by the project's one rollout (``rollout.py``) on the JSBSim ownship
+(``sim/jsbsim_ownship.py``), with the vehicle itself as the rollout's agent
+(:class:`SimulatedVehicle`): at every frame it serves the camera frame rendered from the true
+state as MJPEG over HTTP on 127.0.0.1 (:class:`MjpegServer`), sends its attitude (and, once the
+frame is flown, its position and airspeed) over MAVLink (``mavlink.py``), waits out the frame
+interval in real time (or ``speed`` times faster), and flies what it was commanded meanwhile:
+in AUTO its mission, ``a = (0, 0)`` as the unequipped aircraft and the watching avoider fly; in
+GUIDED the latest heading command, mapped back to the action the simulator's autopilot flies.
+Its outcome is therefore measured exactly as the in-process vision agent's is.
+
+For the companion's failsafes it can cut its video (the stream ends and refuses new clients)
+or its MAVLink (it goes silent, and counts but no longer executes what it is sent) at given
+simulated times, and measures how long commands kept arriving after each cut.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import threading
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from typing import Any
+
+import cv2
+import numpy as np
+
+from skydodge.companion.mavlink import AUTO, GUIDED, MODE_NAMES, Command, VehicleLink
+from skydodge.envs.avoid import EnvConfig
+from skydodge.errors import SkydodgeError
+from skydodge.geometry import wrap_angle
+from skydodge.pipeline import Decision, Sensed
+from skydodge.rollout import Frame, fly
+from skydodge.sim.camera import PinholeCamera
+from skydodge.sim.encounters import EncounterSpec
+from skydodge.sim.render import Renderer
+
+JPEG_QUALITY = 95
+EARTH_RADIUS_M = 6378137.0  # positions are sent on a sphere about 0° N 0° E
+END_REPEATS = 5  # the end report is sent this many times, 50 ms apart (UDP may lose one)
+
+
+@dataclass(frozen=True)
+class Cut:
+    """A fault: ``kind`` (``video`` or ``mavlink``) cut from ``start_s`` to ``end_s`` (simulated
+    time; ``inf``: to the end)."""
+
+    kind: str
+    start_s: float
+    end_s: float = math.inf
+
+    @classmethod
+    def parse(cls, text: str) -> Cut:
+        """``KIND@START`` or ``KIND@START-END`` (seconds), e.g. ``video@18-20``."""
+        try:
+            kind, times = text.split("@")
+            start, _, end = times.partition("-")
+            cut = cls(kind, float(start), float(end) if end else math.inf)
+        except ValueError:
+            raise SkydodgeError(
+                f"--cut {text!r}: expected KIND@START[-END], e.g. video@18-20"
+            ) from None
+        if kind not in ("video", "mavlink") or not 0 <= cut.start_s < cut.end_s:
+            raise SkydodgeError(f"--cut {text!r}: KIND is video or mavlink, 0 <= START < END")
+        return cut
+
+    def active(self, time_s: float) -> bool:
+        return self.start_s <= time_s < self.end_s
+
+
+class MjpegServer:
+    """The camera as an MJPEG stream, ``http://127.0.0.1:PORT/video.mjpg``, on a thread."""
+
+    def __init__(self) -> None:
+        self._ready = threading.Condition()
+        self._jpeg: bytes | None = None
+        self._number = 0
+        self.cut = False
+        self.closed = False
+        self.clients = 0  # clients that have connected
+        server = self
+
+        class Handler(BaseHTTPRequestHandler):
+            def do_GET(self) -> None:
+                if self.path != "/video.mjpg" or server.cut or server.closed:
+                    self.send_error(404 if self.path != "/video.mjpg" else 503)
+                    return
+                self.send_response(200)
+                self.send_header("Content-Type", "multipart/x-mixed-replace; boundary=frame")
+                self.send_header("Cache-Control", "no-cache")
+                self.end_headers()
+                with contextlib.suppress(BrokenPipeError, ConnectionResetError):
+                    server._stream(self.wfile)  # until the client leaves or the video is cut
+
+            def log_message(self, *args) -> None:
+                pass  # a request log on stderr would be noise in the vehicle's output
+
+        self.http = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+        self.http.daemon_threads = True
+        self.url = f"http://127.0.0.1:{self.http.server_address[1]}/video.mjpg"
+        threading.Thread(target=self.http.serve_forever, daemon=True).start()
+
+    def _stream(self, out) -> None:
+        """Every frame published from now on (a new client gets the newest one at once)."""
+        with self._ready:
+            self.clients += 1
+        sent = self._number - 1
+        while True:
+            with self._ready:
+                self._ready.wait_for(lambda: self._newer(sent))
+                if self.cut or self.closed:
+                    return
+                jpeg, sent = self._jpeg, self._number
+            header = f"--frame\r\nContent-Type: image/jpeg\r\nContent-Length: {len(jpeg)}\r\n\r\n"
+            out.write(header.encode() + jpeg + b"\r\n")
+            out.flush()
+
+    def _newer(self, sent: int) -> bool:
+        return self._number > sent or self.cut or self.closed
+
+    def publish(self, image: np.ndarray) -> None:
+        """Serve ``image`` (RGB) as the newest frame."""
+        _ok, jpeg = cv2.imencode(
+            ".jpg", cv2.cvtColor(image, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY]
+        )
+        with self._ready:
+            self._jpeg, self._number = jpeg.tobytes(), self._number + 1
+            self._ready.notify_all()
+
+    def set_cut(self, cut: bool) -> None:
+        with self._ready:
+            self.cut = cut
+            self._ready.notify_all()
+
+    def close(self) -> None:
+        with self._ready:
+            self.closed = True
+            self._ready.notify_all()
+        self.http.shutdown()
+        self.http.server_close()
+
+
+@dataclass
+class Log:
+    """What the vehicle measured of the loop."""
+
+    commands: list[tuple[float, float, str]] = field(default_factory=list)  # (wall, sim, kind)
+    cut_started: dict[int, float] = field(default_factory=dict)  # cut index → wall time
+    overruns: int = 0  # frames published later than their real-time slot
+
+
+class SimulatedVehicle:
+    """The vehicle as the rollout's agent (module docstring): ``act`` is one frame interval."""
+
+    needs_frames = True
+
+    def __init__(
+        self,
+        spec: EncounterSpec,
+        config: EnvConfig,
+        server: MjpegServer,
+        link: VehicleLink,
+        speed: float = 1.0,
+        mode: int = AUTO,
+        cuts: Sequence[Cut] = (),
+    ) -> None:
+        self.config, self.server, self.link = config, server, link
+        self.mission_heading = math.radians(spec.ownship.heading_deg)
+        self.period = config.dt / speed
+        self.mode, self.cuts = mode, list(cuts)
+        self.log = Log()
+        self.action = np.zeros(2)
+
+    def reset(self, seeds: Sequence[int]) -> None:
+        self.frame = 0
+        self.started = time.monotonic()
+        self.heartbeat_at = -math.inf
+
+    def timings(self) -> dict[str, float]:
+        return {}
+
+    @property
+    def time_s(self) -> float:
+        return self.frame * self.config.dt
+
+    def act(self, sensed: Sensed) -> Decision:
+        if self.frame == 0:
+            self._wait_for_companion(sensed)
+        slot = self.started + self.frame * self.period
+        now = time.monotonic()
+        if now < slot:
+            time.sleep(slot - now)
+        elif now > slot + 0.5 * self.period:
+            self.log.overruns += 1
+        self._apply_cuts()
+        roll, pitch, offset = sensed.attitude[0]
+        yaw = wrap_angle(self.mission_heading + offset)
+        if time.monotonic() - self.heartbeat_at >= 1.0:
+            self.heartbeat_at = time.monotonic()
+            self.link.send_heartbeat(self.mode)
+        self.link.send_attitude(float(roll), float(pitch), float(yaw))
+        if not self.server.cut and self.frame > 0:  # the first was published while waiting
+            self.server.publish(sensed.frames[0])
+        deadline = max(slot + self.period, time.monotonic() + 0.5 * self.period)
+        while (now := time.monotonic()) < deadline:
+            for command in self.link.receive():
+                self._execute(command)
+            time.sleep(min(0.002, max(deadline - now, 0.0)))
+        self.frame += 1
+        action = self.action if self.mode == GUIDED else np.zeros(2)
+        return Decision(
+            action[None].copy(), np.zeros(1, bool), engaged=np.array([self.mode == GUIDED])
+        )
+
+    def _wait_for_companion(self, sensed: Sensed) -> None:
+        """Hold the first frame until a companion watches the video and speaks MAVLink: the
+        encounter starts, and its clock with it, when the avoider is there to fly it."""
+        self.server.publish(sensed.frames[0])
+        while not (self.server.clients and self.link.peer_heard):
+            for command in self.link.receive():
+                self._execute(command)
+            if self.link.peer_heard and time.monotonic() - self.heartbeat_at >= 1.0:
+                self.heartbeat_at = time.monotonic()
+                self.link.send_heartbeat(self.mode)
+            time.sleep(0.01)
+        self.started = time.monotonic()
+
+    def _apply_cuts(self) -> None:
+        for index, cut in enumerate(self.cuts):
+            if cut.active(self.time_s) and index not in self.log.cut_started:
+                self.log.cut_started[index] = time.monotonic()
+            live = cut.active(self.time_s)
+            if cut.kind == "video":
+                self.server.set_cut(live)
+            else:
+                self.link.silent = live
+
+    def _execute(self, command: Command) -> None:
+        kind = "mode" if command.mode is not None else "heading"
+        self.log.commands.append((command.received_at, self.time_s, kind))
+        if self.link.silent:
+            return  # the link is cut: counted, never executed
+        if command.mode is not None:
+            self.mode = command.mode
+            self.heartbeat_at = -math.inf  # the new mode is announced at once
+        elif self.mode == GUIDED:
+            config = self.config
+            offset = wrap_angle(command.heading_rad - self.mission_heading)
+            self.action = np.array(
+                [
+                    offset / math.radians(config.max_heading_change_deg),
+                    2.0 * command.bank_rad / config.airframe.max_bank - 1.0,
+                ]
+            )
+
+    def on_frame(self, frame: Frame) -> None:
+        """After each frame is answered: its position and airspeed."""
+        position = frame.positions[0]
+        previous = getattr(self, "_previous", position)
+        velocity = (position - previous) / self.config.dt
+        self._previous = position.copy()
+        lat = math.degrees(position[0] / EARTH_RADIUS_M)
+        lon = math.degrees(position[1] / EARTH_RADIUS_M)
+        self.link.send_position(lat, lon, -position[2], velocity)
+        heading = math.degrees(self.mission_heading + frame.attitude[2])
+        self.link.send_airspeed(float(np.linalg.norm(velocity)), heading % 360, -position[2])
+
+
+def run_sitl(
+    spec: EncounterSpec,
+    config: EnvConfig,
+    speed: float = 1.0,
+    mode: int = AUTO,
+    cuts: Sequence[Cut] = (),
+    seed: int = 0,
+    announce=print,
+) -> dict[str, Any]:
+    """Fly ``spec`` as the simulated vehicle (module docstring); ``announce`` gets the
+    ``video: URL`` and ``mavlink: ENDPOINT`` lines once both are ready. The vehicle's outcome."""
+    renderer = Renderer(PinholeCamera(config.camera), config.render, config.scenery_seed)
+    server, link = MjpegServer(), VehicleLink()
+    vehicle = SimulatedVehicle(spec, config, server, link, speed, mode, cuts)
+    try:
+        announce(f"video: {server.url}")
+        announce(f"mavlink: {link.endpoint}")
+        flight = fly(vehicle, [spec], [(0, seed)], config, renderer, vehicle.on_frame)
+        outcome = flight.outcome[0]
+        for _ in range(END_REPEATS):
+            link.send_end(outcome, float(flight.min_separation[0]))
+            time.sleep(0.05)
+    finally:
+        server.close()
+        link.close()
+    return summary(vehicle, flight)
+
+
+def summary(vehicle: SimulatedVehicle, flight) -> dict[str, Any]:
+    """The vehicle's outcome, and what it measured of the commands and the cuts."""
+    log = vehicle.log
+    cuts = []
+    for index, cut in enumerate(vehicle.cuts):
+        began = log.cut_started.get(index)
+        after = [wall - began for wall, sim, _ in log.commands if began and cut.active(sim)]
+        cuts.append(
+            {
+                "kind": cut.kind,
+                "start_s": cut.start_s,
+                "end_s": None if math.isinf(cut.end_s) else cut.end_s,
+                "happened": began is not None,
+                "commands_after_cut": len(after),
+                "last_command_after_cut_s": max(after, default=0.0),
+            }
+        )
+    engaged = float(flight.engaged[0])
+    return {
+        "outcome": flight.outcome[0],
+        "min_separation_m": float(flight.min_separation[0]),
+        "min_horizontal_m": float(flight.min_horizontal[0]),
+        "min_vertical_m": float(flight.min_vertical[0]),
+        "duration_s": float(flight.duration[0]),
+        "guided_from_s": None if math.isnan(engaged) else engaged,
+        "commands_received": len(log.commands),
+        "final_mode": MODE_NAMES.get(vehicle.mode, str(vehicle.mode)),
+        "frames": vehicle.frame,
+        "frames_late": log.overruns,
+        "cuts": cuts,
+    }
