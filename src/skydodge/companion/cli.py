@@ -103,6 +103,7 @@ def sitl_command(
     modes = {name: number for number, name in MODE_NAMES.items()}
     if mode.upper() not in modes:
         raise SkydodgeError(f"--mode {mode!r}: not an ArduPlane mode ({', '.join(modes)})")
+    cuts = [Cut.parse(text) for text in cut or []]
     fields = {
         "backend": backend,
         "terminate_on_nmac": False,  # fly on through an NMAC to the true miss, as the demo does
@@ -111,7 +112,6 @@ def sitl_command(
     if camera is not None:
         fields["camera_preset"] = camera.value
     config = validate(EnvConfig, fields, f"the SITL vehicle for {encounter.name}")
-    cuts = [Cut.parse(text) for text in cut or []]
     outcome = run_sitl(
         encounter,
         config,

@@ -104,6 +104,7 @@ class Companion:
     def run(self) -> dict[str, Any]:
         """Fly until the end (module docstring); the summary."""
         last_seen = time.monotonic()
+        self.dropped_before = -self.video.dropped  # those before the flight are not its own
         self._note(event="start", telemetry="mavlink" if self.link else "none: image registration")
         try:
             while True:

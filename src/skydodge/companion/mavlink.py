@@ -11,7 +11,8 @@ ships them) and the autopilot's documentation:
 ``HEARTBEAT`` (#0)         both ways at 1 Hz: the vehicle's mode is ``custom_mode`` (ArduPlane's
                            ``PLANE_MODE``: AUTO 10, GUIDED 15 …) with
                            ``MAV_MODE_FLAG_CUSTOM_MODE_ENABLED``; the companion announces itself
-                           as ``MAV_TYPE_ONBOARD_CONTROLLER`` (mavlink.io/en/services/heartbeat.html)
+                           as ``MAV_TYPE_ONBOARD_CONTROLLER``
+                           (mavlink.io/en/services/heartbeat.html)
 ``ATTITUDE`` (#30)         roll, pitch, yaw (rad): the detector's stabilisation and the tracker
 ``GLOBAL_POSITION_INT``    lat/lon (degE7), altitude (mm), ground velocity (cm/s): logged
 (#33)
@@ -22,9 +23,9 @@ ships them) and the autopilot's documentation:
                            GUIDED (ardupilot.org/dev/docs/plane-commands-in-guided-mode.html;
                            ArduPlane/mode_guided.cpp); the bank limit φ_ref is sent as the
                            acceleration of a coordinated turn at that bank, ``g·tan φ_ref``.
-                           ``MAV_CMD_DO_SET_MODE`` (176): param1 ``MAV_MODE_FLAG_CUSTOM_MODE_ENABLED``,
-                           param2 the custom mode: GUIDED to take the vehicle, AUTO to hand it back
-                           to its mission
+                           ``MAV_CMD_DO_SET_MODE`` (176): param1
+                           ``MAV_MODE_FLAG_CUSTOM_MODE_ENABLED``, param2 the custom mode:
+                           GUIDED to take the vehicle, AUTO to hand it back to its mission
 ``COMMAND_ACK`` (#77)      the vehicle's answer to each command
 ``STATUSTEXT`` (#253)      the simulated vehicle's end of its encounter, ``skydodge end OUTCOME
                            MIN_SEPARATION_M`` (a real autopilot never sends it)

@@ -40,8 +40,14 @@ from skydodge.sim.camera import PinholeCamera
 from skydodge.sim.encounters import EncounterSpec
 from skydodge.sim.render import Renderer
 
-JPEG_QUALITY = 95
+JPEG_QUALITY = 100  # with 4:4:4 chroma: the detector sees what it sees in-process
 EARTH_RADIUS_M = 6378137.0  # positions are sent on a sphere about 0° N 0° E
+JPEG_OPTIONS = [
+    cv2.IMWRITE_JPEG_QUALITY,
+    JPEG_QUALITY,
+    cv2.IMWRITE_JPEG_SAMPLING_FACTOR,
+    cv2.IMWRITE_JPEG_SAMPLING_FACTOR_444,
+]
 END_REPEATS = 5  # the end report is sent this many times, 50 ms apart (UDP may lose one)
 
 
@@ -109,15 +115,18 @@ class MjpegServer:
         """Every frame published from now on (a new client gets the newest one at once)."""
         with self._ready:
             self.clients += 1
+        out.write(b"--frame\r\n")
         sent = self._number - 1
         while True:
             with self._ready:
-                self._ready.wait_for(lambda: self._newer(sent))
+                self._ready.wait_for(lambda sent=sent: self._newer(sent))
                 if self.cut or self.closed:
                     return
                 jpeg, sent = self._jpeg, self._number
-            header = f"--frame\r\nContent-Type: image/jpeg\r\nContent-Length: {len(jpeg)}\r\n\r\n"
-            out.write(header.encode() + jpeg + b"\r\n")
+            # Each part is closed by the next boundary at once, so that a reader (FFmpeg's
+            # mpjpeg demuxer) has the whole frame without waiting for the next one.
+            header = f"Content-Type: image/jpeg\r\nContent-Length: {len(jpeg)}\r\n\r\n"
+            out.write(header.encode() + jpeg + b"\r\n--frame\r\n")
             out.flush()
 
     def _newer(self, sent: int) -> bool:
@@ -125,9 +134,7 @@ class MjpegServer:
 
     def publish(self, image: np.ndarray) -> None:
         """Serve ``image`` (RGB) as the newest frame."""
-        _ok, jpeg = cv2.imencode(
-            ".jpg", cv2.cvtColor(image, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY]
-        )
+        _ok, jpeg = cv2.imencode(".jpg", cv2.cvtColor(image, cv2.COLOR_RGB2BGR), JPEG_OPTIONS)
         with self._ready:
             self._jpeg, self._number = jpeg.tobytes(), self._number + 1
             self._ready.notify_all()
@@ -219,9 +226,14 @@ class SimulatedVehicle:
 
     def _wait_for_companion(self, sensed: Sensed) -> None:
         """Hold the first frame until a companion watches the video and speaks MAVLink: the
-        encounter starts, and its clock with it, when the avoider is there to fly it."""
-        self.server.publish(sensed.frames[0])
+        encounter starts, and its clock with it, when the avoider is there to fly it. The frame
+        is served again at the frame rate meanwhile: a reader (FFmpeg) opens a stream only
+        once it has seen two frames."""
+        published = -math.inf
         while not (self.server.clients and self.link.peer_heard):
+            if time.monotonic() - published >= self.period:
+                published = time.monotonic()
+                self.server.publish(sensed.frames[0])
             for command in self.link.receive():
                 self._execute(command)
             if self.link.peer_heard and time.monotonic() - self.heartbeat_at >= 1.0:
