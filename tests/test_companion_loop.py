@@ -17,24 +17,23 @@ import sys
 import numpy as np
 import pytest
 
+from skydodge.companion.sitl import demo_at_cruise
 from skydodge.envs.avoid import EnvConfig
 from skydodge.pipeline import AgentSpec, make_agent
 from skydodge.rollout import fly
 from skydodge.sim.camera import PinholeCamera
-from skydodge.sim.encounters import GeneratorConfig, generate_suite
 from skydodge.sim.render import Renderer
 
 CRUISE = 50.0  # m/s: the JSBSim c172x's
-MISS_TOLERANCE_M = 25.0
+MISS_TOLERANCE_M = 5.0  # "within a few metres": 0.4 m measured (2026-12-19, load 14)
 STALE_AGE_S, HEARTBEAT_TIMEOUT_S = 0.25, 2.0
 DELIVERY_S = 0.05  # a command sent just before the cut may still be on its way
 COMMAND = [sys.executable, "-m", "skydodge.cli"]
 
 
-def demo_at_cruise(tmp_path):
-    """The demo's encounter (``eval/demo.py``: seed 0) drawn at the JSBSim Cessna's cruise."""
-    config = GeneratorConfig(colliding_fraction=1.0, intruders=["fixed_wing"])
-    spec = generate_suite("demo", 1, 0, config.model_copy(update={"ownship_airspeed": CRUISE}))[0]
+def demo_spec(tmp_path):
+    """The demo's encounter at the JSBSim Cessna's cruise, as a spec file."""
+    spec = demo_at_cruise()
     path = tmp_path / "demo.json"
     path.write_text(spec.model_dump_json())
     return spec, path
@@ -89,7 +88,7 @@ def in_process(spec):
 
 @pytest.mark.slow
 def test_the_loop_clears_the_demo_encounter_as_the_in_process_agent_does(tmp_path):
-    spec, spec_file = demo_at_cruise(tmp_path)
+    spec, spec_file = demo_spec(tmp_path)
     vehicle, companion, log = fly_the_loop(tmp_path, spec_file, "--speed", "0.5")
     alone = in_process(spec)
     assert alone.outcome == ["goal"]  # cleared, as unequipped it collides (test_demo's kind)
@@ -109,7 +108,7 @@ def test_the_loop_clears_the_demo_encounter_as_the_in_process_agent_does(tmp_pat
 
 @pytest.mark.slow
 def test_cut_video_and_mavlink_stop_the_commands_in_time(tmp_path):
-    _, spec_file = demo_at_cruise(tmp_path)
+    _, spec_file = demo_spec(tmp_path)
     cuts = ["--cut", "video@20-22", "--cut", "mavlink@25"]
     vehicle, companion, log = fly_the_loop(tmp_path, spec_file, *cuts)
     video_cut, link_cut = vehicle["cuts"]

@@ -14,7 +14,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from skydodge.companion.cli import fly_command, sitl_command
+from skydodge.companion.cli import bench_companion_command, fly_command, sitl_command
 from skydodge.config import atomic_write_text
 from skydodge.control.cli import demos_app, policy_app
 from skydodge.errors import SkydodgeError
@@ -40,6 +40,7 @@ app.add_typer(track_app, name="track")
 app.command("eval")(eval_command)
 app.command("fly")(fly_command)
 app.command("sitl")(sitl_command)
+bench_app.command("companion")(bench_companion_command)
 console = Console()
 
 ConfigOption = Annotated[

@@ -124,3 +124,19 @@ def sitl_command(
     if json_out is not None:
         atomic_write_text(json_out, json.dumps(outcome, indent=2))
     print(json.dumps(outcome), flush=True)
+
+
+def bench_companion_command(
+    json_out: Annotated[Path | None, typer.Option("--json", help="Write the figures here.")] = None,
+    camera: Annotated[
+        list[CameraName] | None, typer.Option(help="Presets to measure (default: paper, daa-half).")
+    ] = None,
+) -> None:
+    """Latency, frame captured → command sent, of `sitl` and `fly` on 127.0.0.1, per preset."""
+    from skydodge.bench.companion import run_companion_benchmark
+
+    cameras = tuple(c.value for c in camera) if camera else ("paper", "daa-half")
+    results = run_companion_benchmark(cameras)
+    if json_out is not None:
+        atomic_write_text(json_out, json.dumps(results, indent=2))
+    print(json.dumps(results, indent=2), flush=True)

@@ -105,14 +105,18 @@ class Companion:
         """Fly until the end (module docstring); the summary."""
         last_seen = time.monotonic()
         self.dropped_before = -self.video.dropped  # those before the flight are not its own
+        self.flight_start = self.link.telemetry.heartbeat_at if self.link else -np.inf
         self._note(event="start", telemetry="mavlink" if self.link else "none: image registration")
         try:
             while True:
+                frame = self.video.next(FRAME_WAIT_S)
+                # Read the link after the frame came: its attitude was sent before the frame.
                 telemetry = self.link.poll() if self.link else None
                 if telemetry is not None and telemetry.ended is not None:
                     break
-                frame = self.video.next(FRAME_WAIT_S)
                 now = time.monotonic()
+                if frame is not None and frame.arrived < self.flight_start:
+                    continue  # served before the vehicle spoke: not part of the flight
                 if frame is not None:
                     last_seen = now
                     self._on_frame(frame, telemetry)
@@ -152,9 +156,11 @@ class Companion:
 
             image = cv2.resize(image, self.size, interpolation=cv2.INTER_AREA)
         decision = self.agent.act(Sensed(attitude[None], frames=image[None]))
+        decided = time.monotonic()
         action, engaged = decision.action[0], bool(decision.engaged[0])
         status, sent_at = self._command(action, engaged, frame, telemetry)
         entry = self._entry(frame, started, attitude, source, action, engaged, status)
+        entry["decided_ms"] = round(1000 * (decided - frame.arrived), 2)  # a command's latency
         if sent_at is not None:
             latency = 1000 * (sent_at - frame.arrived)
             tally.latencies_ms.append(latency)

@@ -211,7 +211,7 @@ class SimulatedVehicle:
             self.heartbeat_at = time.monotonic()
             self.link.send_heartbeat(self.mode)
         self.link.send_attitude(float(roll), float(pitch), float(yaw))
-        if not self.server.cut and self.frame > 0:  # the first was published while waiting
+        if not self.server.cut:  # after the attitude, as a camera's frame follows its IMU's
             self.server.publish(sensed.frames[0])
         deadline = max(slot + self.period, time.monotonic() + 0.5 * self.period)
         while (now := time.monotonic()) < deadline:
@@ -227,8 +227,10 @@ class SimulatedVehicle:
     def _wait_for_companion(self, sensed: Sensed) -> None:
         """Hold the first frame until a companion watches the video and speaks MAVLink: the
         encounter starts, and its clock with it, when the avoider is there to fly it. The frame
-        is served again at the frame rate meanwhile: a reader (FFmpeg) opens a stream only
-        once it has seen two frames."""
+        is served again at the frame rate meanwhile (a reader, FFmpeg, opens a stream only once
+        it has seen two frames), and once more when the encounter starts, after the vehicle's
+        first heartbeat and attitude: the companion flies from the frames that follow that
+        heartbeat (``fly.py``)."""
         published = -math.inf
         while not (self.server.clients and self.link.peer_heard):
             if time.monotonic() - published >= self.period:
@@ -241,6 +243,7 @@ class SimulatedVehicle:
                 self.link.send_heartbeat(self.mode)
             time.sleep(0.01)
         self.started = time.monotonic()
+        self.heartbeat_at = -math.inf  # the flight's first heartbeat goes before its frame
 
     def _apply_cuts(self) -> None:
         for index, cut in enumerate(self.cuts):
@@ -281,6 +284,18 @@ class SimulatedVehicle:
         self.link.send_position(lat, lon, -position[2], velocity)
         heading = math.degrees(self.mission_heading + frame.attitude[2])
         self.link.send_airspeed(float(np.linalg.norm(velocity)), heading % 360, -position[2])
+
+
+def demo_at_cruise(seed: int = 0) -> EncounterSpec:
+    """The demo's encounter (``eval/demo.py``) drawn with the ownship at the JSBSim Cessna's
+    cruise (the demo's own 25 m/s is below its envelope): the loop's test and benchmark fly it."""
+    from skydodge.sim.encounters import GeneratorConfig, generate_suite
+    from skydodge.sim.jsbsim_ownship import ENVELOPES
+
+    config = GeneratorConfig(  # eval/demo.py's, at another airspeed
+        colliding_fraction=1.0, intruders=["fixed_wing"], ownship_airspeed=ENVELOPES["c172x"].cruise
+    )
+    return generate_suite("demo", 1, seed, config)[0]
 
 
 def run_sitl(
