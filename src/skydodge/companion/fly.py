@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 
 from skydodge.companion.guard import Guard, GuardConfig
@@ -151,9 +152,7 @@ class Companion:
             self._note(frame=frame.number, skipped=source)
             return
         image = frame.image
-        if image.shape[1::-1] != self.size:
-            import cv2
-
+        if image.shape[1::-1] != self.size:  # a camera other than the one given: its frames fit
             image = cv2.resize(image, self.size, interpolation=cv2.INTER_AREA)
         decision = self.agent.act(Sensed(attitude[None], frames=image[None]))
         decided = time.monotonic()

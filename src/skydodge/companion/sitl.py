@@ -187,6 +187,7 @@ class SimulatedVehicle:
         self.frame = 0
         self.started = time.monotonic()
         self.heartbeat_at = -math.inf
+        self.previous: np.ndarray | None = None  # the last frame's position, for the velocity
 
     def timings(self) -> dict[str, float]:
         return {}
@@ -276,9 +277,9 @@ class SimulatedVehicle:
     def on_frame(self, frame: Frame) -> None:
         """After each frame is answered: its position and airspeed."""
         position = frame.positions[0]
-        previous = getattr(self, "_previous", position)
+        previous = position if self.previous is None else self.previous
         velocity = (position - previous) / self.config.dt
-        self._previous = position.copy()
+        self.previous = position.copy()
         lat = math.degrees(position[0] / EARTH_RADIUS_M)
         lon = math.degrees(position[1] / EARTH_RADIUS_M)
         self.link.send_position(lat, lon, -position[2], velocity)
