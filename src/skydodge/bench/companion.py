@@ -8,18 +8,21 @@ in real time, the companion recording its log. Figures per preset (JSON keys, ms
   every frame the companion took: the latency a command has, whether or not one was due;
 * ``command_ms_p50`` / ``_p95`` — from arrival to the command sent, over the frames it
   commanded on (those after it judged a collision course: fewer, later in the flight);
-* ``stages_ms`` — the median of each stage on the same frames, so that the transport and the
-  waiting (``decision`` minus the stages) are read off the same run;
+* ``stages_ms`` — the median of each stage on the same frames (``age``: from arrival to the
+  loop taking the frame), and ``outside_stages_ms_p50`` / ``_p95`` — each frame's decision
+  latency less its detector, tracker and policy time: the transport, the waiting and the
+  drawing, read off the same run;
 * ``frames``, ``frames_dropped`` — what it took and what it had no time for, of the
   ``vehicle_frames`` the vehicle served; ``vehicle_late`` — frames the vehicle itself served
   late (this machine's two cores are shared by both processes);
 * ``goal_ms`` and ``meets_goal`` — the issue's bar for the median (50 at ``paper``, 150 at
-  ``daa-half``).
+  ``daa-half``); ``load_average_1min`` — the machine's load when the preset's run ended.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -29,6 +32,7 @@ import numpy as np
 
 from skydodge.companion.sitl import demo_at_cruise
 
+STAGES = ("detector", "tracker", "policy")
 GOALS_MS = {"paper": 50.0, "daa-half": 150.0, "daa": 150.0}
 COMMAND = [sys.executable, "-m", "skydodge.cli"]
 
@@ -61,12 +65,16 @@ def figures(camera: str, vehicle: dict, companion: dict, log: list[dict]) -> dic
     decided = np.array([line["decided_ms"] for line in frames])
     stages = {
         stage: float(np.median([line[f"{stage}_ms"] for line in frames]))
-        for stage in ("age", "detector", "tracker", "policy")
+        for stage in ("age", *STAGES)
     }
+    in_stages = np.array([sum(line[f"{s}_ms"] for s in STAGES) for line in frames])
+    outside = decided - in_stages
     p50 = float(np.percentile(decided, 50))
     return {
         "decision_ms_p50": p50,
         "decision_ms_p95": float(np.percentile(decided, 95)),
+        "outside_stages_ms_p50": float(np.percentile(outside, 50)),
+        "outside_stages_ms_p95": float(np.percentile(outside, 95)),
         "command_ms_p50": companion["latency_ms_p50"],
         "command_ms_p95": companion["latency_ms_p95"],
         "commands": companion["commands_sent"],
@@ -87,4 +95,5 @@ def run_companion_benchmark(cameras: tuple[str, ...] = ("paper", "daa-half")) ->
     for camera in cameras:
         with tempfile.TemporaryDirectory() as folder:
             results[camera] = figures(camera, *fly_loop(camera, Path(folder)))
+        results[camera]["load_average_1min"] = os.getloadavg()[0]  # what else ran meanwhile
     return results
