@@ -5,6 +5,10 @@ Ray, or fly the demo end to end. ``uv run --locked pytest`` runs every test, as 
 ``uv run --locked pytest -m "not slow"`` runs the rest, the fast set to run while editing.
 """
 
+import sys
+
+import pytest
+
 
 def pytest_configure(config):
     config.addinivalue_line(
@@ -12,3 +16,19 @@ def pytest_configure(config):
         "slow: trains a detector or an SB3 baseline, starts Ray, or flies the demo (deselect "
         'with -m "not slow")',
     )
+
+
+@pytest.fixture
+def skydodge(capsys, monkeypatch):
+    """The ``skydodge`` command run in this process as a user runs it (errors, exit codes and
+    all: ``exit_cli.py``): ``skydodge(*args)`` gives its exit code and its output."""
+    from skydodge.cli import main
+
+    def run(*args: str) -> tuple[int, str]:
+        monkeypatch.setattr(sys, "argv", ["skydodge", *map(str, args)])
+        with pytest.raises(SystemExit) as ended:
+            main()
+        captured = capsys.readouterr()
+        return ended.value.code or 0, captured.out + captured.err
+
+    return run

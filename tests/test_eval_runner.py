@@ -7,6 +7,7 @@ from typer.testing import CliRunner
 from skydodge.cli import app
 from skydodge.control.baselines import Unequipped
 from skydodge.envs.avoid import EnvConfig
+from skydodge.errors import Interrupted
 from skydodge.eval import EvalError, runner
 from skydodge.eval.runner import (
     EVAL_SEED,
@@ -69,7 +70,7 @@ def test_an_interrupted_run_resumes_without_repeating_or_losing_encounters(
         return original(*args)
 
     monkeypatch.setattr(runner, "fly_chunk", interrupted)
-    with pytest.raises(KeyboardInterrupt):
+    with pytest.raises(Interrupted, match="6 of 12 encounters kept"):
         run_suite(suite, GEOMETRIC, results=path)
     assert len(path.read_text().splitlines()) == 1 + 6  # the header and the first chunk
     monkeypatch.setattr(runner, "fly_chunk", original)
@@ -98,12 +99,26 @@ def test_a_results_file_of_another_run_is_refused_by_name(suite, reference, tmp_
     path.write_bytes(reference.read_bytes())
     for other in (
         RunConfig(agent=AgentSpec(name="pilot"), chunk=6),
-        GEOMETRIC.model_copy(update={"chunk": 4}),
+        RunConfig(agent=AgentSpec(name="pilot"), chunk=4),
     ):
         with pytest.raises(EvalError, match="another evaluation") as error:
             run_suite(suite, other, results=path)
         assert str(path) in str(error.value)
     assert run_suite(suite, GEOMETRIC, results=path, fresh=True).flown == 12
+
+
+def test_a_run_resumes_with_another_chunk_size(suite, reference, tmp_path):
+    """The chunk schedules the flying; the records are per encounter, so a file begun in
+    chunks of 6 is resumed in chunks of 4 (and says so), with nothing repeated or lost."""
+    path = tmp_path / "run.jsonl"
+    path.write_text("".join(reference.read_text().splitlines(keepends=True)[:7]))  # 6 done
+    resumed = run_suite(suite, GEOMETRIC.model_copy(update={"chunk": 4}), results=path)
+    assert resumed.flown == 6 and "begun in chunks of 6" in resumed.notices[0]
+    mine, theirs = ([json.loads(line) for line in result_lines(file)] for file in (path, reference))
+    assert [r["index"] for r in mine] == list(range(12))
+    for a, b in zip(mine, theirs, strict=True):  # equal but for a batch's last bits of rounding
+        assert a["outcome"] == b["outcome"]
+        assert a["min_separation_m"] == pytest.approx(b["min_separation_m"], abs=1e-6)
 
 
 def test_a_vision_runs_fingerprint_changes_with_its_size_calibration_and_tracker(suite, tmp_path):

@@ -18,6 +18,7 @@ from skydodge.config import atomic_write_text
 from skydodge.control.cli import demos_app, policy_app
 from skydodge.errors import SkydodgeError
 from skydodge.eval.cli import eval_command
+from skydodge.exit_cli import debug_option, run
 from skydodge.perception.saliency.cli import data_app, detector_app
 from skydodge.perception.track_cli import track_app
 from skydodge.sim.presets import CAMERA_CONFIG_HELP, CAMERA_HELP, CameraName
@@ -37,6 +38,7 @@ app.add_typer(data_app, name="data")
 app.add_typer(detector_app, name="detector")
 app.add_typer(track_app, name="track")
 app.command("eval")(eval_command)
+app.callback()(debug_option)
 console = Console()
 
 ConfigOption = Annotated[
@@ -283,12 +285,8 @@ def bench_pipeline(
 
 
 def main() -> None:
-    """Entry point: run the app, turning skydodge errors into one clear line and exit code 2."""
-    try:
-        app()  # usage errors are Typer's to report; it exits itself
-    except SkydodgeError as error:
-        console.print(f"[bold red]error:[/] {error}")
-        raise SystemExit(2) from None
+    """Entry point: run the app, every error one line with its exit code (``exit_cli.py``)."""
+    run(app)
 
 
 if __name__ == "__main__":

@@ -27,3 +27,8 @@ class RenderError(SimError):
 
 class EnvError(SkydodgeError):
     """An environment was misused (bad action, bad options)."""
+
+
+class Interrupted(SkydodgeError):
+    """A run stopped by Ctrl-C or SIGTERM; the message says what was kept and how to resume.
+    The CLI prints it as one line and exits 130, the shell's code for an interrupted command."""

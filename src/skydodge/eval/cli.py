@@ -90,15 +90,20 @@ def eval_command(
 ) -> None:
     """Fly an agent over a suite: NMAC rate, risk ratio, induced NMACs, success, miss distance.
 
-    Records are saved as they come; running the same command again resumes an interrupted run.
-    The results are the same, bit for bit, whatever the backend and the number of workers.
+    The records of each chunk are saved as it finishes; Ctrl-C keeps them (not the chunks in
+    flight), and the same command, with any --chunk, resumes. The results are the same, bit for
+    bit, whatever the backend and the number of workers.
     """
     from skydodge.config import load_toml, validate
     from skydodge.envs.avoid import load_env_config
     from skydodge.eval.runner import RunConfig, first_encounters, resolve_eval_suite, run_suite
     from skydodge.eval.runner import summary as eval_summary
+    from skydodge.outputs import check_output_file
     from skydodge.perception.tracker import TrackerConfig
 
+    inputs = [suite, config, tracker, policy, detector]
+    check_output_file(json_out, [".json"], inputs, "--json")
+    check_output_file(json_out.with_suffix(".jsonl"), [".jsonl"], inputs, "the records file")
     run = validate(
         RunConfig,
         {

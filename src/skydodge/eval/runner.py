@@ -30,10 +30,12 @@ Results file (JSON lines)
     for the vision agent also its detector's weights and their size calibration, by content,
     and the tracker's settings),
     then one line per encounter as its chunk finishes: ``{"result": {...}, "timing_ms": {...}}``
-    (written, flushed and fsynced per chunk; ``timing_ms`` is the chunk's time per
+    (written, flushed and fsynced as each chunk comes back; ``timing_ms`` is the chunk's time per
     encounter-frame in each stage and is the one part that is not reproducible). A later run
     with the same file skips the encounters already in it; a truncated last line (a write that
-    was cut off) is dropped and its encounter flown again; a file from another run is refused.
+    was cut off) is dropped and its encounter flown again; a file from another run is refused,
+    one begun with another chunk size is not. Ctrl-C or SIGTERM stops the workers at once and
+    keeps every chunk that had come back (:class:`~skydodge.errors.Interrupted` says how many).
 """
 
 from __future__ import annotations
@@ -54,6 +56,7 @@ from rich.progress import Progress
 
 from skydodge.config import StrictModel, atomic_write_text, file_sha256
 from skydodge.envs.avoid import EnvConfig
+from skydodge.errors import Interrupted
 from skydodge.eval import EvalError
 from skydodge.eval.metrics import EncounterResult, summarise
 from skydodge.parallel import spawn_pool, threads_per_worker
@@ -213,13 +216,15 @@ def fly_chunk(
 
 
 # ------------------------------------------------------------------------------ results file
-def fingerprint(suite: EncounterSuite, run: RunConfig) -> str:
-    """SHA-256 of everything that decides the results, the policy file's bytes included."""
+def fingerprint(suite: EncounterSuite, run: RunConfig, chunk: object = None) -> str:
+    """SHA-256 of everything that decides the results, the policy file's bytes included; with
+    ``chunk``, as a run of that chunk size would have it (how a resumed file is recognised)."""
     policy = run.agent.policy_path
+    flown = run.model_dump(mode="json", exclude={"tracker"})  # with the sensing, below
     content = {
         "format": FORMAT,
         "suite": suite.model_dump(mode="json"),
-        "run": run.model_dump(mode="json", exclude={"tracker"}),  # with the sensing, below
+        "run": flown if chunk is None else flown | {"chunk": chunk},
         "policy_sha256": file_sha256(policy) if policy else None,
         "detector_sha256": None,  # kept for the state agents, whose fingerprints stay as they were
     }
@@ -246,10 +251,15 @@ def _sensing(run: RunConfig) -> dict:
     }
 
 
-def read_results(path: Path, header: dict, count: int) -> tuple[dict[int, dict], list[str]]:
+def read_results(
+    path: Path, header: dict, suite: EncounterSuite, run: RunConfig
+) -> tuple[dict[int, dict], list[str]]:
     """The lines already in ``path`` by encounter index, after checking that the file belongs
-    to this run. A last line without its newline is a write that was cut off: it is cut off the
-    file too (and reported), and its encounter flown again."""
+    to this run. A file begun with another chunk size belongs to it too: the records are per
+    encounter, and the chunk only decides how they are scheduled (and the last bits of their
+    rounding: module docstring). A last line without its newline is a write that was cut off:
+    it is cut off the file too (and reported), and its encounter flown again."""
+    count = len(suite)
     data = path.read_bytes()
     complete = data.rfind(b"\n") + 1
     lines = data[:complete].splitlines()
@@ -257,6 +267,8 @@ def read_results(path: Path, header: dict, count: int) -> tuple[dict[int, dict],
         found = json.loads(lines[0]) if lines else None
     except ValueError:
         found = None
+    if isinstance(found, dict) and found.get("chunk") != header["chunk"]:
+        header = header | {"fingerprint": fingerprint(suite, run, found.get("chunk"))}
     if not isinstance(found, dict) or found.get("fingerprint") != header["fingerprint"]:
         what = (
             f"suite {found.get('suite')!r}, agent {found.get('agent')!r}"
@@ -265,7 +277,13 @@ def read_results(path: Path, header: dict, count: int) -> tuple[dict[int, dict],
         )
         raise EvalError(
             f"{path} holds the results of another evaluation ({what}; suite, agent, policy, "
-            "config or chunk differ): delete it, pass --fresh, or write to another --json"
+            "or config differ): delete it, pass --fresh, or write to another --json"
+        )
+    notices = []
+    if found.get("chunk") != run.chunk:
+        notices.append(
+            f"{path} was begun in chunks of {found.get('chunk')}; the rest flies in chunks of "
+            f"{run.chunk}"
         )
     done: dict[int, dict] = {}
     for number, raw in enumerate(lines[1:], start=2):
@@ -279,7 +297,6 @@ def read_results(path: Path, header: dict, count: int) -> tuple[dict[int, dict],
         if not 0 <= index < count or index in done:
             raise EvalError(f"{path}, line {number}: encounter index {index} is out of place")
         done[index] = line
-    notices = []
     if complete < len(data):
         os.truncate(path, complete)
         notices.append(
@@ -381,7 +398,7 @@ def run_suite(
     notices: list[str] = []
     if results is not None:
         if results.exists() and not fresh:
-            done, notices = read_results(results, header, count)
+            done, notices = read_results(results, header, suite, run)
         else:
             atomic_write_text(results, json.dumps(header) + "\n")
     suite_seed = suite.seed or 0
@@ -394,13 +411,16 @@ def run_suite(
     with Progress(transient=True, disable=not progress) as bar:
         label = f"{run.agent.name} on {suite.name}"
         bar_task = bar.add_task(label, total=count, completed=len(done))
-        for lines in BACKENDS[backend](tasks, workers):
-            new = [line for line in lines if line["result"]["index"] not in done]
-            if results is not None:
-                append_lines(results, new)
-            done.update((line["result"]["index"], line) for line in new)
-            flown += len(new)
-            bar.advance(bar_task, len(new))
+        try:
+            for lines in BACKENDS[backend](tasks, workers):
+                new = [line for line in lines if line["result"]["index"] not in done]
+                if results is not None:
+                    append_lines(results, new)
+                done.update((line["result"]["index"], line) for line in new)
+                flown += len(new)
+                bar.advance(bar_task, len(new))
+        except KeyboardInterrupt:
+            raise Interrupted(interrupted(len(done), count, results)) from None
     seconds = time.perf_counter() - began
     lines = [done[index] for index in range(count)]
     stages = sorted({stage for line in lines for stage in line["timing_ms"]})
@@ -413,6 +433,16 @@ def run_suite(
         flown=flown,
         seconds=seconds,
         notices=notices,
+    )
+
+
+def interrupted(kept: int, count: int, results: Path | None) -> str:
+    """What an interrupted run kept, and how to go on."""
+    if results is None:
+        return f"interrupted after {kept} of {count} encounters (no results file: none kept)"
+    return (
+        f"interrupted: {kept} of {count} encounters kept in {results} (the chunks in flight "
+        "are lost); run the same command again to resume"
     )
 
 

@@ -128,29 +128,30 @@ def detector_eval(
 @detector_app.command("predict")
 def detector_predict(
     input: Annotated[Path, typer.Option("--input", help="An image file or a folder of images.")],
-    out: Annotated[Path, typer.Option(help="Folder for the saliency maps (8-bit PNG, same stem).")],
-    method: Annotated[str, typer.Option(help="cnn, u2netp, sr, fg, ft or tophat.")] = "tophat",
+    out: Annotated[
+        Path,
+        typer.Option(
+            help="Folder for the saliency maps (8-bit PNG, same stem; images that share a stem "
+            "keep their suffix too: x.jpg.png). Written only when every image was read."
+        ),
+    ],
+    method: Annotated[str, typer.Option(help="cnn, u2netp, sr, fg, ft or tophat.")] = "cnn",
     weights: WeightsOption = None,
 ) -> None:
     """Run a detector on your own images (any size, RGB or greyscale)."""
-    import numpy as np
-
+    from skydodge.outputs import check_output_folder
     from skydodge.perception.saliency import make_method
-    from skydodge.perception.saliency.data import IMAGE_SUFFIXES, read_image, write_png
+    from skydodge.perception.saliency.predict import predict_folder
 
-    detector = make_method(method, weights)
+    check_output_folder(out, [input], "--out")
     if input.is_dir():
-        paths = sorted(p for p in input.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+        paths = sorted(input.iterdir())
     elif input.is_file():
         paths = [input]
     else:
         raise PerceptionError(f"input not found: {input}")
-    if not paths:
-        raise PerceptionError(f"no images ({', '.join(IMAGE_SUFFIXES)}) in {input}")
-    for path in track(paths, description=f"{method} saliency", transient=True):
-        saliency = detector.predict(read_image(path))
-        write_png(out / f"{path.stem}.png", np.round(saliency * 255).astype(np.uint8))
-    console.print(f"wrote {len(paths)} saliency maps to {out}")
+    written = predict_folder(make_method(method, weights), paths, out, progress=True)
+    console.print(f"wrote {len(written)} saliency maps to {out}")
 
 
 @detector_app.command("compare")

@@ -108,9 +108,12 @@ def write_png(path: Path, image: np.ndarray) -> None:
 
 def _read_bytes(path: Path) -> np.ndarray:
     try:
-        return np.fromfile(path, np.uint8)
+        data = np.fromfile(path, np.uint8)
     except OSError as error:
         raise PerceptionError(f"cannot read {path}: {error}") from None
+    if data.size == 0:  # OpenCV would fail an assertion on it
+        raise PerceptionError(f"cannot decode {path}: the file is empty")
+    return data
 
 
 # ----------------------------------------------------------------------------------- reading

@@ -1,0 +1,49 @@
+"""Ctrl-C on a real ``skydodge eval`` with worker processes: it stops within seconds, says what
+it kept, and the same command resumes to records equal to an uninterrupted run's."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+from skydodge.eval.runner import RunConfig, resolve_eval_suite, run_suite
+from skydodge.pipeline import AgentSpec
+
+
+def records(path):
+    lines = [json.loads(line)["result"] for line in path.read_text().splitlines()[1:]]
+    return sorted(lines, key=lambda result: result["index"])
+
+
+def test_ctrl_c_on_eval_with_workers_keeps_the_finished_encounters_and_resumes(tmp_path):
+    figures, kept = tmp_path / "run.json", tmp_path / "run.jsonl"
+    command = [sys.executable, "-m", "skydodge.cli", "eval", "--suite", "mc:12:5"]
+    command += ["--agent", "geometric", "--workers", "2", "--chunk", "1", "--json", str(figures)]
+    # A session of its own, so that the signal reaches the workers too, as a terminal's ^C does.
+    flying = subprocess.Popen(
+        command, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT
+    )
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and flying.poll() is None:
+        if kept.exists() and len(kept.read_text().splitlines()) >= 3:  # header + 2 encounters
+            break
+        time.sleep(0.1)
+    assert flying.poll() is None, "the run ended before it could be interrupted"
+    os.killpg(flying.pid, signal.SIGINT)
+    sent = time.monotonic()
+    output, _ = flying.communicate(timeout=30)
+    assert time.monotonic() - sent < 10
+    assert flying.returncode == 130
+    message = output.decode()
+    assert "of 12 encounters kept in" in message and "run the same command again" in message
+    assert "Traceback" not in message
+    assert 2 <= len(records(kept)) < 12
+
+    resumed = subprocess.run(command, capture_output=True, text=True, timeout=300, check=False)
+    assert resumed.returncode == 0, resumed.stdout + resumed.stderr
+    reference = tmp_path / "reference.jsonl"
+    run = RunConfig(agent=AgentSpec(name="geometric"), chunk=1)
+    run_suite(resolve_eval_suite("mc:12:5"), run, results=reference)
+    assert records(kept) == records(reference)  # nothing lost, nothing repeated, bit for bit
