@@ -8,6 +8,8 @@ import subprocess
 import sys
 import time
 
+import pytest
+
 from skydodge.eval.runner import RunConfig, resolve_eval_suite, run_suite
 from skydodge.pipeline import AgentSpec
 
@@ -47,3 +49,33 @@ def test_ctrl_c_on_eval_with_workers_keeps_the_finished_encounters_and_resumes(t
     run = RunConfig(agent=AgentSpec(name="geometric"), chunk=1)
     run_suite(resolve_eval_suite("mc:12:5"), run, results=reference)
     assert records(kept) == records(reference)  # nothing lost, nothing repeated, bit for bit
+
+
+def test_sigterm_stops_any_command_in_one_line_with_exit_130(tmp_path):
+    out = tmp_path / "big.json"
+    command = [sys.executable, "-m", "skydodge.cli", "sim", "suite", "--count", "1000000"]
+    drawing = subprocess.Popen(
+        [*command, "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT
+    )
+    time.sleep(4)  # the drawing of a million encounters takes minutes
+    drawing.terminate()
+    output, _ = drawing.communicate(timeout=10)
+    assert drawing.returncode == 130
+    assert "interrupted by SIGTERM" in output.decode() and "Traceback" not in output.decode()
+    assert not out.exists()
+
+
+def test_an_unexpected_error_is_one_line_with_a_hint_and_debug_shows_the_traceback(
+    skydodge, monkeypatch
+):
+    from skydodge.sim import encounters
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("a bug")
+
+    monkeypatch.setattr(encounters, "generate_suite", broken)
+    code, output = skydodge("sim", "suite", "--out", "x.json")
+    assert code == 1 and "RuntimeError: a bug" in output and "--debug" in output
+    assert len(output.strip().splitlines()) == 1
+    with pytest.raises(RuntimeError, match="a bug"):
+        skydodge("--debug", "sim", "suite", "--out", "x.json")

@@ -6,6 +6,7 @@ import pytest
 from typer.testing import CliRunner
 
 from skydodge.cli import app
+from skydodge.errors import Interrupted
 from skydodge.perception import PerceptionError
 from skydodge.perception.saliency.data import SaliencyDataset, as_rgb, generate_dataset
 
@@ -49,6 +50,37 @@ def test_generation_is_deterministic_and_refuses_a_full_folder(dataset, tmp_path
         assert (again / name).read_bytes() == (dataset / name).read_bytes()
     with pytest.raises(PerceptionError, match="not empty"):
         generate_dataset(again, 8, 5, looks=1, progress=False)
+
+
+def test_an_interrupted_generation_resumes_to_the_same_dataset(tmp_path, monkeypatch):
+    from skydodge.sim.render import Renderer
+
+    settings = {"count": 8, "seed": 5, "looks": 2, "empty_fraction": 0.25, "progress": False}
+    reference = generate_dataset(tmp_path / "reference", **settings)
+    original, calls = Renderer.render_batch, []
+
+    def interrupted(self, scenes):
+        calls.append(len(scenes))
+        if len(calls) == 2:  # ^C as the second look renders
+            raise KeyboardInterrupt
+        return original(self, scenes)
+
+    monkeypatch.setattr(Renderer, "render_batch", interrupted)
+    out = tmp_path / "resumed"
+    with pytest.raises(Interrupted, match=f"of 8 frames kept in {out}"):
+        generate_dataset(out, **settings)
+    assert not (out / "meta.jsonl").exists() and (out / "meta.partial.jsonl").is_file()
+    monkeypatch.setattr(Renderer, "render_batch", original)
+    with pytest.raises(PerceptionError, match="other settings"):
+        generate_dataset(out, **(settings | {"seed": 6}))
+    generate_dataset(out, **settings)
+    assert (out / "meta.jsonl").read_bytes() == (reference / "meta.jsonl").read_bytes()
+    assert not (out / "meta.partial.jsonl").exists()
+    for folder in ("Image", "Mask"):
+        names = sorted(p.name for p in (reference / folder).iterdir())
+        assert sorted(p.name for p in (out / folder).iterdir()) == names
+        for name in names:
+            assert (out / folder / name).read_bytes() == (reference / folder / name).read_bytes()
 
 
 @pytest.mark.parametrize(("looks", "sceneries", "distinct"), [(12, 4, 4), (12, 24, 12), (3, 2, 2)])

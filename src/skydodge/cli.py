@@ -185,12 +185,14 @@ def sim_render(
 ) -> None:
     """Render one encounter, flown unequipped, with the ground-truth overlay."""
     from skydodge.envs.avoid import load_env_config
-    from skydodge.eval.video import write_video
+    from skydodge.eval.video import VIDEO_SUFFIXES, write_video
+    from skydodge.outputs import check_output_file
     from skydodge.sim.encounters import load_spec, resolve_suite
     from skydodge.viz.flight import draw_flight
 
     if (suite is None) == (spec is None):
         raise SkydodgeError("give exactly one of --suite or --spec")
+    check_output_file(out, VIDEO_SUFFIXES, [suite, spec, config], "--out")
     encounter = load_spec(spec) if spec else resolve_suite(suite)[index]
     settings = load_env_config(config, camera_name(camera))
     flight = draw_flight(encounter, settings, seed=seed)

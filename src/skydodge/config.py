@@ -24,21 +24,34 @@ from skydodge.errors import ConfigError, SkydodgeError
 
 
 class StrictModel(BaseModel):
-    """Base of every config model: unknown keys are errors (a typo must not pass silently) and
-    instances are immutable, so a config shared between envs cannot drift."""
+    """Base of every config model: unknown keys are errors (a typo must not pass silently),
+    numbers are finite (a NaN or an infinity in a config or a spec is always a mistake, and
+    one that surfaces far from its cause) and instances are immutable, so a config shared
+    between envs cannot drift."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 Model = TypeVar("Model", bound=BaseModel)
 
 
+SHOWN_FIELDS = 5  # an error names at most this many fields at fault, and counts the rest
+SHOWN_INPUT = 60  # characters of a bad value shown: a field, not the whole file it sits in
+
+
 def describe_validation_error(error: ValidationError, source: str) -> str:
-    """One readable line per invalid field, prefixed by where the data came from."""
+    """One readable line per invalid field (the first few), prefixed by where the data came
+    from; each bad value shortened, since a model-level error's input is the whole model."""
+    items = error.errors()
     lines = [f"invalid {error.title} in {source}:"]
-    for item in error.errors():
+    for item in items[:SHOWN_FIELDS]:
         field = ".".join(str(part) for part in item["loc"]) or "(root)"
-        lines.append(f"  {field}: {item['msg']} (got {item.get('input')!r})")
+        shown = repr(item.get("input"))
+        if len(shown) > SHOWN_INPUT:
+            shown = shown[: SHOWN_INPUT - 1] + "…"
+        lines.append(f"  {field}: {item['msg']} (got {shown})")
+    if len(items) > SHOWN_FIELDS:
+        lines.append(f"  … and {len(items) - SHOWN_FIELDS} more")
     return "\n".join(lines)
 
 

@@ -32,15 +32,28 @@ def debug_option(
     _debug["on"] = debug
 
 
-def _sigterm_as_ctrl_c(signum: int, frame: object) -> None:
+def _interrupt(signum: int, frame: object) -> None:
+    """Ctrl-C and SIGTERM alike: a KeyboardInterrupt where the program is, remembered, since
+    Typer turns one it meets into a silent exit 130."""
+    _interrupted["by"] = signal.Signals(signum).name
     raise KeyboardInterrupt
+
+
+_interrupted: dict[str, str] = {}
 
 
 def run(app: typer.Typer) -> None:
     """Run ``app``, ending as the module docstring says."""
-    signal.signal(signal.SIGTERM, _sigterm_as_ctrl_c)
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:  # not when ignored
+        signal.signal(signal.SIGINT, _interrupt)
+    signal.signal(signal.SIGTERM, _interrupt)
     try:
         app()  # usage errors are Typer's to report; it exits itself
+    except SystemExit as ended:
+        if _interrupted and ended.code == INTERRUPTED:  # Typer's, without a word
+            console.print(f"[bold yellow]interrupted by {_interrupted['by']}[/]")
+            raise SystemExit(INTERRUPTED) from None
+        raise
     except Interrupted as stopped:
         console.print(f"[bold yellow]{escape(str(stopped))}[/]")
         raise SystemExit(INTERRUPTED) from None

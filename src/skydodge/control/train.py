@@ -63,7 +63,7 @@ class TrainConfig(StrictModel):
     """One training run (module docstring for the units)."""
 
     algo: Algo = "rbf-ac"
-    seed: int = 0
+    seed: int = Field(0, ge=0)
     steps: int = Field(60_000, ge=1, description="budget: environment steps")
     max_episodes: int | None = Field(
         None, ge=1, description="budget: training episodes, demonstrations included"

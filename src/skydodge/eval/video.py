@@ -10,6 +10,8 @@ from pathlib import Path
 import imageio.v2 as imageio
 import numpy as np
 
+VIDEO_SUFFIXES = (".mp4", ".mkv", ".mov", ".avi", ".gif")  # ffmpeg's containers, and GIF
+
 
 def write_video(path: str | os.PathLike, frames: Iterable[np.ndarray], fps: float) -> int:
     """Encode RGB uint8 frames to ``path`` (format from its suffix, e.g. ``.mp4`` or ``.gif``).
@@ -26,7 +28,7 @@ def write_video(path: str | os.PathLike, frames: Iterable[np.ndarray], fps: floa
     try:
         os.chmod(temporary, 0o644)
         options = {"fps": fps}
-        if path.suffix.lower() in (".mp4", ".mkv", ".mov", ".avi"):
+        if path.suffix.lower() in VIDEO_SUFFIXES[:-1]:
             # H.264 at constant quality (CRF 23, the x264 default): sharp enough to read the
             # overlays, ~20× smaller than imageio's quality=8 on noisy sensor frames.
             options |= {

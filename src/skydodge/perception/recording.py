@@ -130,7 +130,12 @@ class Recording:
             if missing:
                 raise ValueError(f"its meta lacks {', '.join(missing)}")
             encounters = list(_encounters(meta, arrays))
-        except (OSError, ValueError, KeyError, IndexError, TypeError) as error:
+        except KeyError as error:  # its str() is the bare key
+            raise PerceptionError(
+                f"{path} is not a detections recording (`skydodge track eval --record`): "
+                f"it has no {error.args[0]!r}"
+            ) from None
+        except (OSError, ValueError, IndexError, TypeError) as error:
             raise PerceptionError(f"{path} is not a detections recording: {error}") from None
         meta = {k: v for k, v in meta.items() if k not in ("kinds", "drop_seeds")}
         return cls(meta, encounters, str(path))

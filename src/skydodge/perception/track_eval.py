@@ -75,9 +75,10 @@ from rich.progress import track
 from skydodge.config import StrictModel, validate
 from skydodge.envs.avoid import EnvConfig
 from skydodge.parallel import spawn_pool, threads_per_worker
+from skydodge.perception import PerceptionError
 from skydodge.perception.blobs import GROW_PX, SIZE_BANDS, clear_of_margin, size_band
 from skydodge.perception.recording import Detection, Encounter, FrameTruth, Recording
-from skydodge.perception.saliency import SaliencyMethod, make_method
+from skydodge.perception.saliency import METHODS, SaliencyMethod, make_method
 from skydodge.perception.saliency.size import SizeCalibration
 from skydodge.perception.tracked import FRAME_LOST, TrackedObserver
 from skydodge.perception.tracker import TrackerConfig
@@ -354,6 +355,11 @@ class SourceSpec:
     method: str
     weights: Path | None = None
     threads: int = 0
+
+    def __post_init__(self) -> None:
+        if self.method not in (*METHODS, TRUTH_NOISE):
+            names = ", ".join((*METHODS, TRUTH_NOISE))
+            raise PerceptionError(f"unknown method {self.method!r}; choose one of {names}")
 
 
 class EncounterDetector:

@@ -51,34 +51,43 @@ class Geometry(StrEnum):
     RANDOM = "random"
 
 
+# The physical ranges every number of a spec is checked against (besides being finite): far
+# wider than any encounter a forward camera can judge, narrow enough that a typo in a suite
+# file (1e12 for 1e2) is refused rather than flown.
+FAR_M = 100_000.0  # start positions and misses within 100 km of the origin
+CEILING_M = 20_000.0  # altitudes above ground, m
+LONGEST_S = 3600.0  # an encounter lasts at most an hour
+FASTEST_OWNSHIP = 100.0  # m/s: a small UAV's airspeed
+
+
 class OwnshipInit(StrictModel):
-    north_m: float = 0.0
-    east_m: float = 0.0
-    altitude_m: float = Field(300.0, gt=0)
+    north_m: float = Field(0.0, ge=-FAR_M, le=FAR_M)
+    east_m: float = Field(0.0, ge=-FAR_M, le=FAR_M)
+    altitude_m: float = Field(300.0, gt=0, le=CEILING_M)
     heading_deg: float = Field(0.0, ge=-360, le=360)
-    airspeed: float = Field(25.0, gt=0, description="m/s")
+    airspeed: float = Field(25.0, gt=0, le=FASTEST_OWNSHIP, description="m/s")
 
 
 class Manoeuvre(StrictModel):
     """A coordinated turn and/or climb flown by the intruder during a time window."""
 
-    start_s: float = Field(ge=0)
-    duration_s: float = Field(gt=0)
+    start_s: float = Field(ge=0, le=LONGEST_S)
+    duration_s: float = Field(gt=0, le=LONGEST_S)
     turn_rate_deg_s: float = Field(0.0, ge=-30, le=30)
     climb_rate: float = Field(0.0, ge=-15, le=15, description="m/s, positive up")
 
 
 class IntruderInit(StrictModel):
     kind: IntruderKind
-    north_m: float
-    east_m: float
-    altitude_m: float = Field(gt=0)
+    north_m: float = Field(ge=-FAR_M, le=FAR_M)
+    east_m: float = Field(ge=-FAR_M, le=FAR_M)
+    altitude_m: float = Field(gt=0, le=CEILING_M)
     heading_deg: float = Field(ge=-360, le=360)
     speed: float = Field(gt=0, description="m/s")
     manoeuvre: Manoeuvre | None = None
-    weave_amplitude_m: list[float] = Field(default_factory=list)
-    weave_frequency_hz: list[float] = Field(default_factory=list)
-    flap_phase: float = 0.0
+    weave_amplitude_m: list[Annotated[float, Field(ge=0, le=100)]] = Field(default_factory=list)
+    weave_frequency_hz: list[Annotated[float, Field(gt=0, le=10)]] = Field(default_factory=list)
+    flap_phase: float = Field(0.0, ge=-2 * np.pi, le=2 * np.pi, description="rad")
 
     @model_validator(mode="after")
     def _weave_pairs(self) -> IntruderInit:
@@ -96,9 +105,11 @@ class IntruderInit(StrictModel):
 class CPA(StrictModel):
     """The closest-point-of-approach geometry an encounter was built from."""
 
-    time_s: float = Field(gt=0)
-    horizontal_miss_m: float = Field(ge=0)
-    vertical_miss_m: float = Field(description="intruder above (+) or below (−) the ownship, m")
+    time_s: float = Field(gt=0, le=LONGEST_S)
+    horizontal_miss_m: float = Field(ge=0, le=FAR_M)
+    vertical_miss_m: float = Field(
+        ge=-CEILING_M, le=CEILING_M, description="intruder above (+) or below (−) the ownship, m"
+    )
     relative_heading_deg: float = Field(ge=-180, le=180)
     side: Annotated[int, Field(description="+1: the intruder passes right of the ownship")] = 1
     geometry: Geometry = Geometry.RANDOM
@@ -114,8 +125,8 @@ class EncounterSpec(StrictModel):
     """One encounter, replayable exactly."""
 
     name: str
-    seed: int = 0
-    duration_s: float = Field(gt=0)
+    seed: int = Field(0, ge=0)
+    duration_s: float = Field(gt=0, le=LONGEST_S)
     ownship: OwnshipInit
     intruder: IntruderInit
     cpa: CPA
@@ -211,7 +222,7 @@ class GeneratorConfig(StrictModel):
         0.3, ge=0, le=1, description="safe draws separated vertically rather than horizontally"
     )
     ownship_altitude_m: tuple[float, float] = (150.0, 600.0)
-    ownship_airspeed: float = Field(25.0, gt=0)
+    ownship_airspeed: float = Field(25.0, gt=0, le=FASTEST_OWNSHIP)
     manoeuvre_probability: float = Field(0.15, ge=0, le=1)
     time_after_cpa_s: float = Field(12.0, gt=0)
     camera_hfov_deg: float = Field(60.0, gt=0, lt=180)
@@ -377,21 +388,25 @@ def _draw_candidate(
         return None
 
 
+MOST_ENCOUNTERS = 1_000_000  # a suite's bound: drawing a million takes minutes, its file ~2 GB
+
+
 class EncounterSuite(StrictModel):
     """A named list of encounters: a file, so every result can be replayed."""
 
     name: str
-    seed: int | None = None
+    seed: int | None = Field(None, ge=0)
     generator: GeneratorConfig | None = None
-    encounters: list[EncounterSpec]
+    encounters: list[EncounterSpec] = Field(min_length=1)
 
     def __len__(self) -> int:
         return len(self.encounters)
 
     def __getitem__(self, index: int) -> EncounterSpec:
-        if not -len(self) <= index < len(self):
+        if not 0 <= index < len(self):  # no counting from the end: -1 is a typo, not "the last"
             raise EncounterError(
-                f"suite {self.name!r} has {len(self)} encounters; index {index} is out of range"
+                f"suite {self.name!r} has {len(self)} encounters, 0 to {len(self) - 1}; "
+                f"index {index} is out of range"
             )
         return self.encounters[index]
 
@@ -404,8 +419,10 @@ def generate_suite(
     progress: bool = False,
 ) -> EncounterSuite:
     """Monte Carlo suite: ``count`` encounters from one seeded Generator (same seed, same suite)."""
-    if count < 1:
-        raise EncounterError(f"count must be at least 1, got {count}")
+    if not 1 <= count <= MOST_ENCOUNTERS:
+        raise EncounterError(f"count must be 1 to {MOST_ENCOUNTERS:,}, got {count:,}")
+    if seed < 0:
+        raise EncounterError(f"seed must be 0 or more, got {seed}")
     config = config or GeneratorConfig()
     rng = np.random.default_rng(seed)
     indices = track(

@@ -36,13 +36,17 @@ Generation (:func:`generate_dataset`) flies random encounters and renders frames
 Images are written as PNG, losslessly: JPEG at one fixed quality would stamp the same
 compression artefacts on every frame, a cue real footage does not share; compression belongs
 in training-time augmentation, at random qualities. Masks are 0/255 PNGs. Every file is written
-atomically, and the same seed gives the same dataset.
+atomically, and the same seed gives the same dataset. An interrupted generation resumes: each
+look's frames are rendered from its own seeds, and ``meta.partial.jsonl`` lists the looks
+finished (``meta.jsonl`` is written when all are), so the same command again renders only the
+looks not yet finished and gives the very dataset an uninterrupted run gives.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import os
 import warnings
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -54,6 +58,7 @@ import numpy as np
 from rich.progress import Progress
 
 from skydodge.config import atomic_write_bytes, atomic_write_text
+from skydodge.errors import Interrupted
 from skydodge.perception import PerceptionError
 
 if TYPE_CHECKING:  # the simulator is imported when a dataset is generated, not to read one
@@ -63,6 +68,7 @@ IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp")
 IMAGE_FOLDERS = ("image", "images", "imgs", "img")
 MASK_FOLDERS = ("mask", "masks", "gt", "gts", "ground_truth_mask")
 META_FILE = "meta.jsonl"
+PARTIAL_FILE = "meta.partial.jsonl"  # an unfinished generation's request and finished looks
 
 
 def as_rgb(image: np.ndarray) -> np.ndarray:
@@ -289,10 +295,17 @@ def generate_dataset(
             "need seed ≥ 0, count ≥ 1, looks ≥ 1, sceneries ≥ 1 and 0 ≤ empty_fraction ≤ 1; got "
             f"{seed}, {count}, {looks}, {sceneries}, {empty_fraction}"
         )
-    for folder in (out / "Image", out / "Mask"):
-        if folder.is_dir() and any(folder.iterdir()):
-            raise PerceptionError(f"{folder} is not empty; generate into a new folder")
-
+    request = {
+        "skydodge_data": 1,
+        "count": count,
+        "seed": seed,
+        "presets": presets,
+        "looks": looks,
+        "empty_fraction": empty_fraction,
+        "sceneries": sceneries,
+        "camera": camera,
+    }
+    finished = _resume(out, request)
     streams = np.random.SeedSequence([seed, 0x5A11E7C]).spawn(2)
     frames = _draw_frames(
         count, empty_fraction, np.random.default_rng(streams[0]), seed, looks, camera_config
@@ -302,27 +315,66 @@ def generate_dataset(
     per_batch = max(
         1, min(32, FRAME_BATCH_BYTES // (8 * camera_config.width * camera_config.height))
     )
-    records = []
+    records = [record for look in finished.values() for record in look]
     with Progress(disable=not progress) as bar:
-        task = bar.add_task(f"rendering {out}", total=count)
-        for look in look_list:
-            mine = [frame for frame in frames if frame.look == look.index]
-            if not mine:
-                continue
-            renderer = Renderer(_camera(camera_config), look.config, seed=look.scenery_seed)
-            renderer.reseed(look.noise_seed)
-            for start in range(0, len(mine), per_batch):
-                batch = mine[start : start + per_batch]
-                images, truths = renderer.render_batch([frame.scene for frame in batch])
-                for frame, image, truth in zip(batch, images, truths, strict=True):
-                    write_png(out / "Image" / f"{frame.stem}.png", image)
-                    write_png(out / "Mask" / f"{frame.stem}.png", truth.mask.astype(np.uint8) * 255)
-                    records.append(_record(frame, truth, look) | {"camera": camera})
-                bar.advance(task, len(batch))
+        task = bar.add_task(f"rendering {out}", total=count, completed=len(records))
+        try:
+            for look in look_list:
+                mine = [frame for frame in frames if frame.look == look.index]
+                if not mine or look.index in finished:
+                    continue
+                renderer = Renderer(_camera(camera_config), look.config, seed=look.scenery_seed)
+                renderer.reseed(look.noise_seed)
+                rendered = []
+                for start in range(0, len(mine), per_batch):
+                    batch = mine[start : start + per_batch]
+                    images, truths = renderer.render_batch([frame.scene for frame in batch])
+                    for frame, image, truth in zip(batch, images, truths, strict=True):
+                        write_png(out / "Image" / f"{frame.stem}.png", image)
+                        mask = truth.mask.astype(np.uint8) * 255
+                        write_png(out / "Mask" / f"{frame.stem}.png", mask)
+                        rendered.append(_record(frame, truth, look) | {"camera": camera})
+                    bar.advance(task, len(batch))
+                _append_line(out / PARTIAL_FILE, {"look": look.index, "records": rendered})
+                records += rendered
+        except KeyboardInterrupt:
+            raise Interrupted(
+                f"interrupted: {len(records)} of {count} frames kept in {out} (the look being "
+                "rendered is rendered again); run the same command again to resume"
+            ) from None
     records.sort(key=lambda record: record["stem"])
     lines = "".join(json.dumps(record) + "\n" for record in records)
     atomic_write_text(out / META_FILE, lines)
+    (out / PARTIAL_FILE).unlink()
     return out
+
+
+def _resume(out: Path, request: dict) -> dict[int, list[dict]]:
+    """The looks a run of the same ``request`` already rendered into ``out`` (their meta
+    records, by look), from its progress file; a new progress file when there is none. A
+    folder with frames but no progress file of this request is refused."""
+    partial = out / PARTIAL_FILE
+    lines = partial.read_text(encoding="utf-8").splitlines() if partial.is_file() else []
+    try:
+        entries = [json.loads(line) for line in lines]
+    except ValueError:
+        entries = []
+    if entries and entries[0] == request:
+        return {entry["look"]: entry["records"] for entry in entries[1:]}
+    for folder in (out / "Image", out / "Mask"):
+        if folder.is_dir() and any(folder.iterdir()):
+            what = "an unfinished dataset of other settings" if entries else "a finished dataset"
+            raise PerceptionError(f"{folder} is not empty ({what}); generate into a new folder")
+    atomic_write_text(partial, json.dumps(request) + "\n")
+    return {}
+
+
+def _append_line(path: Path, entry: dict) -> None:
+    """One finished look's line, durably: an interruption loses at most the look in flight."""
+    with path.open("a", encoding="utf-8") as file:
+        file.write(json.dumps(entry) + "\n")
+        file.flush()
+        os.fsync(file.fileno())
 
 
 def _camera(config=None):

@@ -47,12 +47,22 @@ def load_weights(path: Path) -> dict:
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as error:  # torch raises many types for a damaged file
-        raise PerceptionError(
-            f"cannot read weights {path} (corrupt or not a weights file): {error}"
-        ) from None
+        raise PerceptionError(f"cannot read weights {path}: {torch_load_reason(error)}") from None
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise PerceptionError(f"{path} is not a skydodge saliency weights file ({FORMAT})")
     return payload
+
+
+def torch_load_reason(error: Exception) -> str:
+    """Why ``torch.load(..., weights_only=True)`` refused a file, in one line. Its own message
+    for a pickle of other objects advises ``weights_only=False``, which would run the file's
+    code: the wrong advice for a file that is not a skydodge checkpoint in the first place."""
+    import pickle
+
+    if isinstance(error, pickle.UnpicklingError):
+        return "it holds Python objects besides tensors, so it is no skydodge weights file"
+    first = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+    return f"corrupt or not a weights file ({type(error).__name__}: {first[:120]})"
 
 
 def save_weights(path: Path, architecture: str, model: torch.nn.Module, **extra) -> None:

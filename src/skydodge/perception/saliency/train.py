@@ -436,9 +436,10 @@ def _restore(checkpoint_path, config, frames, start, network, optimiser) -> list
         state = torch.load(checkpoint_path, map_location="cpu", weights_only=True)
         saved_config, saved_data = state["config"], state["data"]
     except Exception as error:
-        raise PerceptionError(
-            f"cannot read checkpoint {checkpoint_path} (corrupt?): {error}"
-        ) from None
+        from skydodge.perception.saliency.infer import torch_load_reason
+
+        reason = torch_load_reason(error)
+        raise PerceptionError(f"cannot read checkpoint {checkpoint_path}: {reason}") from None
     if saved_config != config.model_dump():
         changed = sorted(k for k in saved_config if saved_config[k] != config.model_dump().get(k))
         raise PerceptionError(
