@@ -44,7 +44,7 @@ import numpy as np
 from gymnasium import spaces
 from pydantic import Field, model_validator
 
-from skydodge.config import StrictModel, load_validated
+from skydodge.config import StrictModel, load_validated, validate
 from skydodge.errors import ConfigError, EnvError
 from skydodge.geometry import wrap_angle
 from skydodge.sim.camera import (
@@ -128,11 +128,10 @@ class EnvConfig(StrictModel):
     @classmethod
     def _apply_camera_preset(cls, data: Any) -> Any:
         """Fill the camera, frame-rate and sensor fields not given from ``camera_preset``."""
-        if not isinstance(data, dict) or data.get("camera_preset", DEFAULT_CAMERA) not in (
-            CAMERA_PRESETS
-        ):
-            return data  # an unknown preset is then reported by the Literal check
-        preset = CAMERA_PRESETS[data.get("camera_preset", DEFAULT_CAMERA)]
+        name = data.get("camera_preset", DEFAULT_CAMERA) if isinstance(data, dict) else None
+        if not isinstance(name, str) or name not in CAMERA_PRESETS:
+            return data  # an unknown preset (or a list …) is then reported by the Literal check
+        preset = CAMERA_PRESETS[name]
         data = dict(data)
         for key, fields in (("camera", preset.camera()), ("render", preset.sensor())):
             given = _given(data.get(key))
@@ -208,6 +207,20 @@ def load_env_config(path: str | os.PathLike | None = None, camera: str | None = 
     return config
 
 
+def as_env_config(config: EnvConfig | dict | str | os.PathLike | None) -> EnvConfig:
+    """An env's config however given (``gym.make(..., config=...)`` passes it as it is): an
+    :class:`EnvConfig`, a dict of its fields or a TOML file's path, validated; None: defaults."""
+    if config is None or isinstance(config, EnvConfig):
+        return config or EnvConfig()
+    if isinstance(config, dict):
+        return validate(EnvConfig, config, "the env's config")
+    if isinstance(config, str | os.PathLike):
+        return load_env_config(config)
+    raise EnvError(
+        f"config must be an EnvConfig, a dict of its fields or a TOML file, got {type(config)}"
+    )
+
+
 def make_ownship(config: EnvConfig) -> OwnshipModel:
     if config.backend == "jsbsim":
         from skydodge.sim.jsbsim_ownship import JSBSimOwnship  # JSBSim loads only when asked
@@ -264,7 +277,16 @@ class AvoidTask:
 
     def references(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Map normalised actions (N, 2) to ``(ψ_ref, φ_ref)`` (module docstring)."""
-        action = np.asarray(action, dtype=float).reshape(self.num, 2)
+        try:
+            action = np.asarray(action, dtype=float)
+        except (TypeError, ValueError):
+            raise EnvError(f"an action is numbers (ψ_ref, φ_ref), got {action!r}") from None
+        if action.size != 2 * self.num:
+            raise EnvError(
+                f"an action is {self.num} × 2 numbers (ψ_ref, φ_ref in [-1, 1]), "
+                f"got shape {action.shape}"
+            )
+        action = action.reshape(self.num, 2)
         if not np.all(np.isfinite(action)):
             raise EnvError(f"actions must be finite, got {action.tolist()}")
         action = np.clip(action, -1.0, 1.0)
@@ -362,8 +384,10 @@ class AvoidEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
-    def __init__(self, config: EnvConfig | None = None, render_mode: str | None = None) -> None:
-        self.config = config or EnvConfig()
+    def __init__(
+        self, config: EnvConfig | dict | str | None = None, render_mode: str | None = None
+    ) -> None:
+        self.config = as_env_config(config)
         if render_mode not in (None, "rgb_array"):
             raise EnvError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode
@@ -372,6 +396,7 @@ class AvoidEnv(gym.Env):
         self.action_space = self.task.action_space
         self.metadata = {**self.metadata, "render_fps": self.config.frame_rate_hz}
         self._renderer: Renderer | None = None
+        self._ended = True  # no episode yet: reset() first
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -387,11 +412,15 @@ class AvoidEnv(gym.Env):
             spec = EncounterSpec.model_validate(spec)
         self._trajectory = []
         observation = self.task.reset([spec])
+        self._ended = False
         self._record()
         return self._observe(observation), self._info()
 
     def step(self, action):
+        if self._ended:  # as Gymnasium's OrderEnforcing does for a step before any reset
+            raise EnvError("the episode has ended (or not begun): call reset() before step()")
         observation, reward, terminated, truncated, goal = self.task.step(action)
+        self._ended = bool(terminated[0] or truncated[0])
         self._record()
         info = self._info() | {"goal": bool(goal[0])}
         return (
@@ -440,7 +469,9 @@ class AvoidVisionEnv(AvoidEnv):
     frame's exact ground truth (mask pixel count, centre, box) is added to ``info``.
     """
 
-    def __init__(self, config: EnvConfig | None = None, render_mode: str | None = None) -> None:
+    def __init__(
+        self, config: EnvConfig | dict | str | None = None, render_mode: str | None = None
+    ) -> None:
         super().__init__(config, render_mode)
         camera = self.config.camera
         self.observation_space = spaces.Box(0, 255, (camera.height, camera.width, 3), np.uint8)

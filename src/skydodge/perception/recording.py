@@ -124,6 +124,8 @@ class Recording:
         try:
             arrays = read_npz_arrays(path)
             meta = json.loads(str(arrays["meta"]))
+            if not isinstance(meta, dict):
+                raise ValueError(f"its meta is not a JSON object: {str(arrays['meta'])[:40]}")
             if meta.get("format") != FORMAT:
                 raise ValueError(f"format {meta.get('format')!r}, expected {FORMAT!r}")
             missing = sorted({"suite", "method", "seed", "env_config"} - meta.keys())

@@ -205,9 +205,10 @@ class RenderConfig(StrictModel):
     @model_validator(mode="before")
     @classmethod
     def _apply_preset(cls, data: Any) -> Any:
-        if isinstance(data, dict) and data.get("preset", "clear") in PRESETS:
-            return {**PRESETS[data.get("preset", "clear")], **data}
-        return data  # an unknown preset is then reported by the Literal check
+        preset = data.get("preset", "clear") if isinstance(data, dict) else None
+        if isinstance(preset, str) and preset in PRESETS:
+            return {**PRESETS[preset], **data}
+        return data  # an unknown preset (or a list …) is then reported by the Literal check
 
     @property
     def sun_direction(self) -> np.ndarray:
