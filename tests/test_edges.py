@@ -38,3 +38,26 @@ def test_an_npz_that_is_no_recording_says_what_it_lacks(tmp_path):
 def test_an_unknown_tracking_source_lists_truth_noise_too():
     with pytest.raises(PerceptionError, match=r"choose one of .*truth-noise"):
         SourceSpec("zz")
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ("sim", "gallery", "--out", "{tmp}/g.jpg"),
+        ("track", "run", "--suite", "smoke", "--out", "{tmp}/t.txt"),
+        ("detector", "diagnose", "misses", "--data", "{tmp}", "--out", "{tmp}/m.jpg"),
+    ],
+    ids=["sim gallery", "track run", "detector diagnose misses"],
+)
+def test_the_newer_commands_check_their_output_suffix_before_any_work(skydodge, tmp_path, args):
+    code, output = skydodge(*(arg.format(tmp=tmp_path) for arg in args))
+    assert code == 2 and "must end in" in output
+    assert not list(tmp_path.iterdir())
+
+
+def test_track_misses_refuses_a_file_that_is_no_recording_in_one_line(skydodge, tmp_path):
+    path = tmp_path / "x.npz"
+    np.savez(path, meta=np.array("[]"))
+    code, output = skydodge("track", "misses", path)
+    assert code == 2 and "not a detections recording" in output
+    assert len(output.strip().splitlines()) == 1

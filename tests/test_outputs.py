@@ -78,3 +78,30 @@ def test_predict_writes_nothing_when_one_image_is_bad(tmp_path, skydodge):
     code, output = skydodge("detector", "predict", "--input", folder, "--out", out)
     assert code == 2 and "b.png" in output and "empty" in output
     assert not out.exists() or not list(out.iterdir())
+
+
+def test_policy_train_with_bad_demos_leaves_no_run_folder(tmp_path, skydodge):
+    demos, run = tmp_path / "demos", tmp_path / "run"
+    demos.mkdir()
+    (demos / "bad.npz").write_bytes(b"not an archive")
+    code, output = skydodge("policy", "train", "--demos", demos, "--out", run, "--steps", 10)
+    assert code == 2 and "bad.npz" in output
+    assert not run.exists()
+    code, output = skydodge("policy", "train", "--demos", demos, "--out", demos, "--steps", 10)
+    assert code == 2 and "holds the input" in output
+
+
+def test_an_interrupted_policy_training_says_what_it_keeps(tmp_path, monkeypatch):
+    from skydodge.control import train as training
+    from skydodge.errors import Interrupted
+
+    def interrupted(*args):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(training, "train_rbf", interrupted)
+    config = training.TrainConfig(eval_suite="smoke")
+    with pytest.raises(Interrupted, match="no checkpoint"):
+        training.train(config, tmp_path / "run")
+    (tmp_path / "run" / "checkpoint.pkl").write_bytes(b"")
+    with pytest.raises(Interrupted, match="with --resume goes on"):
+        training.train(config, tmp_path / "run", resume=True)

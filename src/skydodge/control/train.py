@@ -46,6 +46,8 @@ from skydodge.control.evaluate import evaluate
 from skydodge.control.policy import Policy
 from skydodge.envs.avoid import EnvConfig
 from skydodge.envs.vector import AvoidVectorEnv
+from skydodge.errors import Interrupted
+from skydodge.outputs import check_output_folder
 from skydodge.sim.encounters import GeneratorConfig, resolve_suite
 
 Algo = Literal["rbf-ac", "sac", "ppo"]
@@ -167,7 +169,14 @@ def progress_bar(config: TrainConfig, enabled: bool) -> Iterator:
 
 
 def train(config: TrainConfig, out: Path, resume: bool = False, progress: bool = False) -> Path:
-    """Run (or resume) training into ``out``; returns the trained policy's path."""
+    """Run (or resume) training into ``out``; returns the trained policy's path. The inputs
+    (demonstrations, the eval suite) are read before anything is written, so a bad one leaves
+    no run folder behind; an interrupted run keeps its last checkpoint."""
+    if config.demos is not None and config.algo != "rbf-ac":
+        raise ControlError("--demos is for the RBF actor–critic; SB3 baselines learn online only")
+    check_output_folder(out, [config.demos], "--out")
+    demos = load_demos(config.demos) if config.demos and not resume else []
+    resolve_suite(config.eval_suite)
     out.mkdir(parents=True, exist_ok=True)
     saved_config = out / "config.json"
     if resume:
@@ -182,11 +191,16 @@ def train(config: TrainConfig, out: Path, resume: bool = False, progress: bool =
     elif (out / "checkpoint.pkl").exists():
         raise ControlError(f"{out} already holds a run; pass --resume or choose another --out")
     atomic_write_text(saved_config, config.model_dump_json(indent=1))
-    if config.algo == "rbf-ac":
-        return train_rbf(config, out, resume, progress)
-    if config.demos is not None:
-        raise ControlError("--demos is for the RBF actor–critic; SB3 baselines learn online only")
-    return train_sb3(config, out, resume, progress)
+    try:
+        if config.algo == "rbf-ac":
+            return train_rbf(config, out, resume, progress, demos)
+        return train_sb3(config, out, resume, progress)
+    except KeyboardInterrupt:
+        if (out / "checkpoint.pkl").exists():
+            kept = "its last checkpoint: the same command with --resume goes on from there"
+        else:
+            kept = "no checkpoint (none was due yet): the same command starts it again"
+        raise Interrupted(f"interrupted: {out} keeps {kept}") from None
 
 
 def evaluate_into(
@@ -198,7 +212,9 @@ def evaluate_into(
 
 
 # ------------------------------------------------------------------ RBF actor–critic
-def train_rbf(config: TrainConfig, out: Path, resume: bool, progress: bool) -> Path:
+def train_rbf(
+    config: TrainConfig, out: Path, resume: bool, progress: bool, demos: list | None = None
+) -> Path:
     suite = resolve_suite(config.eval_suite)
     checkpoint = out / "checkpoint.pkl"
     if resume:
@@ -212,8 +228,7 @@ def train_rbf(config: TrainConfig, out: Path, resume: bool, progress: bool) -> P
         env = AvoidVectorEnv(config.num_envs, config.env)
         agent, rng = RBFActorCritic(config.agent), np.random.default_rng(config.seed)
         step = episodes = 0
-        if config.demos:
-            demos = load_demos(config.demos)
+        if demos:
             agent.fit_demos(demos)
             step, episodes = sum(map(len, demos)), len(demos)
         agent.reset_traces(config.num_envs)

@@ -74,12 +74,14 @@ def track_run(
     """Fly one encounter unequipped and write its video: saliency overlay, candidate blobs,
     chosen blob, track with its 2-σ ellipse, predicted path and τ."""
     from skydodge.envs.avoid import load_env_config
-    from skydodge.eval.video import write_video
+    from skydodge.eval.video import VIDEO_SUFFIXES, write_video
+    from skydodge.outputs import check_output_file
     from skydodge.perception.track_eval import EncounterDetector, SourceSpec, fly_unequipped
     from skydodge.perception.tracked import TrackedObserver
     from skydodge.sim.encounters import resolve_suite
     from skydodge.viz.tracking import draw_tracking
 
+    check_output_file(out, VIDEO_SUFFIXES, [suite, config, tracker, weights], "--out")
     spec = resolve_suite(suite)[index]
     settings = load_env_config(config, camera and camera.value)
     tracking = tracker_config(tracker)

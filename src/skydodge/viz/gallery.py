@@ -42,7 +42,11 @@ def render_gallery(out: Path | None = None, columns: int = 4) -> np.ndarray:
     """Render every tile of :data:`TILES` (tile ``i`` with renderer seed ``i + 1``), lay them
     out ``columns`` to a row and return the grid (BGR); with ``out``, also write it there
     (PNG)."""
+    from skydodge.outputs import check_output_file
     from skydodge.sim.camera import CameraConfig, PinholeCamera
+
+    if out is not None:  # before the rendering, not after it
+        check_output_file(Path(out), [".png"], what="--out")
     from skydodge.sim.intruders import bird_shape, fixed_wing_shape, multirotor_shape
 
     camera = PinholeCamera(CameraConfig())

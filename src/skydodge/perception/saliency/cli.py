@@ -416,11 +416,13 @@ def diagnose_misses(
     """Show the targets a detector misses: a grid of enlarged crops, each beside its exact
     mask, captioned with its frame, intruder, range, pixels and peak saliency inside the mask
     (``diagnose.find_misses``)."""
+    from skydodge.outputs import check_output_file
     from skydodge.perception.saliency import make_method
     from skydodge.perception.saliency.data import SaliencyDataset
     from skydodge.perception.saliency.diagnose import find_misses, misses_figure
     from skydodge.viz.gallery import write_bgr_png
 
+    check_output_file(out, [".png"], [data, weights], "--out")
     sides = {"below": False, "above": True, "any": None}
     if horizon not in sides:
         raise PerceptionError(f"--horizon must be below, above or any, got {horizon!r}")
