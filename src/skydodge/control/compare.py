@@ -26,6 +26,7 @@ from skydodge.control import ControlError
 from skydodge.control.baselines import load_policy
 from skydodge.control.evaluate import evaluate
 from skydodge.control.train import TrainConfig, read_evals, train, write_summary
+from skydodge.errors import Interrupted
 from skydodge.parallel import spawn_pool
 from skydodge.sim.encounters import resolve_suite
 from skydodge.viz.tables import markdown_table
@@ -95,9 +96,16 @@ def compare(
             pool.submit(_train_one, config.model_dump_json(), str(run_folder(out, *key)))
             for key, config in sorted(runs.items(), key=lambda item: COST[item[1].algo])
         ]
-        for future in futures:
-            future.result()
-            bar.advance(task)
+        try:
+            for future in futures:
+                future.result()
+                bar.advance(task)
+        except KeyboardInterrupt:
+            finished = sum(future.done() and not future.cancelled() for future in futures)
+            raise Interrupted(
+                f"interrupted: {finished} of {len(runs)} training runs finished in {out}, the "
+                "others keep their last checkpoints; the same command goes on from there"
+            ) from None
     curves = {key: read_evals(run_folder(out, *key)) for key in runs}
     suite = resolve_suite(base.eval_suite)
     rate = base.env.frame_rate_hz
