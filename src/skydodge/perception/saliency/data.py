@@ -283,7 +283,9 @@ def generate_dataset(
     from skydodge.sim.camera import CameraConfig, camera_preset
     from skydodge.sim.render import PRESETS, Renderer
 
-    out = Path(out)
+    from skydodge.outputs import check_output_folder
+
+    out = check_output_folder(Path(out), what="--out")
     lens = camera_preset(camera)
     camera_config = CameraConfig(**lens.camera())
     presets = presets or list(PRESETS)
