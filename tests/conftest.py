@@ -1,8 +1,9 @@
-"""Shared pytest set-up: the ``slow`` marker.
+"""Shared pytest set-up: the ``slow`` marker, and the ``skydodge`` command run in-process.
 
 ``slow`` marks the tests that train (the CNN detector, the Stable-Baselines3 baselines), start
-Ray, or fly the demo end to end. ``uv run --locked pytest`` runs every test, as CI does;
-``uv run --locked pytest -m "not slow"`` runs the rest, the fast set to run while editing.
+Ray, fly the demo end to end, or interrupt a real ``eval`` and resume it. ``uv run --locked
+pytest`` runs every test, as CI does; ``uv run --locked pytest -m "not slow"`` runs the rest,
+the fast set to run while editing.
 """
 
 import sys
@@ -13,8 +14,8 @@ import pytest
 def pytest_configure(config):
     config.addinivalue_line(
         "markers",
-        "slow: trains a detector or an SB3 baseline, starts Ray, or flies the demo (deselect "
-        'with -m "not slow")',
+        "slow: trains a detector or an SB3 baseline, starts Ray, flies the demo, or interrupts "
+        'a real eval (deselect with -m "not slow")',
     )
 
 

@@ -19,6 +19,7 @@ def records(path):
     return sorted(lines, key=lambda result: result["index"])
 
 
+@pytest.mark.slow  # ~35 s: three runs of a suite, two of them fresh processes
 def test_ctrl_c_on_eval_with_workers_keeps_the_finished_encounters_and_resumes(tmp_path):
     figures, kept = tmp_path / "run.json", tmp_path / "run.jsonl"
     command = [sys.executable, "-m", "skydodge.cli", "eval", "--suite", "mc:12:5"]
@@ -43,7 +44,8 @@ def test_ctrl_c_on_eval_with_workers_keeps_the_finished_encounters_and_resumes(t
     assert "Traceback" not in message
     assert 2 <= len(records(kept)) < 12
 
-    resumed = subprocess.run(command, capture_output=True, text=True, timeout=300, check=False)
+    resume = [*command[:-6], "--workers", "1", *command[-4:]]  # the workers change no record
+    resumed = subprocess.run(resume, capture_output=True, text=True, timeout=300, check=False)
     assert resumed.returncode == 0, resumed.stdout + resumed.stderr
     reference = tmp_path / "reference.jsonl"
     run = RunConfig(agent=AgentSpec(name="geometric"), chunk=1)

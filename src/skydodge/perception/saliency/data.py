@@ -280,10 +280,9 @@ def generate_dataset(
 ) -> Path:
     """Render ``count`` random frames into the dataset layout under ``out`` (module doc), seen
     through the camera preset ``camera`` (``sim/presets.py``)."""
+    from skydodge.outputs import check_output_folder
     from skydodge.sim.camera import CameraConfig, camera_preset
     from skydodge.sim.render import PRESETS, Renderer
-
-    from skydodge.outputs import check_output_folder
 
     out = check_output_folder(Path(out), what="--out")
     lens = camera_preset(camera)
