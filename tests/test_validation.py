@@ -93,3 +93,13 @@ def test_the_command_line_refuses_them_in_one_line(skydodge, tmp_path):
         assert code == 2 and message in output and "Traceback" not in output
         assert len(output.strip().splitlines()) == 1
     assert not out.exists()
+
+
+def test_a_monte_carlo_suite_is_drawn_by_the_runs_own_generator():
+    """A JSBSim run sets generator.ownship_airspeed to its Cessna's; its mc:N suite must fly
+    at that speed, not the default generator's 25 m/s that the envelope refuses."""
+    from skydodge.sim.encounters import GeneratorConfig
+
+    suite = resolve_eval_suite("mc:3", GeneratorConfig(ownship_airspeed=50.0))
+    assert {spec.ownship.airspeed for spec in suite.encounters} == {50.0}
+    assert resolve_eval_suite("mc:3").encounters == resolve_eval_suite("mc:3", None).encounters

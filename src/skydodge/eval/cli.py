@@ -42,7 +42,8 @@ def eval_command(
         str,
         typer.Option(
             help="Shipped suite, suite file, or mc:N[:SEED] (N Monte Carlo encounters, half "
-            "colliding, every intruder type; seed 9001 unless given)."
+            "colliding, every intruder type; seed 9001 unless given; drawn by the --config's "
+            "[generator], so a JSBSim run's ownship flies its airframe's speed)."
         ),
     ],
     agent: Annotated[AgentChoice, typer.Option(help="Who flies.")],
@@ -114,8 +115,9 @@ def eval_command(
         },
         "command-line options",
     )
-    encounters = first_encounters(resolve_eval_suite(suite), count)
-    if len(encounters) < len(resolve_eval_suite(suite)):
+    whole = resolve_eval_suite(suite, run.env.generator)
+    encounters = first_encounters(whole, count)
+    if len(encounters) < len(whole):
         suite = f"{suite} (first {count})"
     records = json_out.with_suffix(".jsonl")
     done = run_suite(

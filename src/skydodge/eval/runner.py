@@ -65,7 +65,13 @@ from skydodge.pipeline import Agent, AgentSpec, make_agent
 from skydodge.rollout import fly
 from skydodge.shipped import display_path
 from skydodge.sim.camera import PinholeCamera
-from skydodge.sim.encounters import EncounterSpec, EncounterSuite, generate_suite, resolve_suite
+from skydodge.sim.encounters import (
+    EncounterSpec,
+    EncounterSuite,
+    GeneratorConfig,
+    generate_suite,
+    resolve_suite,
+)
 
 EVAL_SEED = 9001  # reserved for the evaluation Monte Carlo suites (data/suites/README.md)
 FORMAT = 2  # 2: per-class volumes, loss of well clear, the EDR's and false tracks' inputs
@@ -91,7 +97,7 @@ class RunConfig(StrictModel):
     @model_validator(mode="after")
     def _jsbsim_flies_alone(self) -> RunConfig:
         if self.env.backend == "jsbsim" and self.chunk != 1:
-            raise ValueError("the JSBSim backend flies one encounter at a time: set chunk = 1")
+            raise ValueError("the JSBSim backend flies one encounter at a time: pass --chunk 1")
         return self
 
 
@@ -111,9 +117,11 @@ class Run:
 
 
 # ------------------------------------------------------------------------------------ suites
-def resolve_eval_suite(name: str) -> EncounterSuite:
+def resolve_eval_suite(name: str, generator: GeneratorConfig | None = None) -> EncounterSuite:
     """A shipped suite, a suite file, or ``mc:N`` / ``mc:N:SEED``: N Monte Carlo encounters,
-    half of them colliding, every intruder type, drawn with the reserved seed 9001 (or SEED)."""
+    half of them colliding, every intruder type, drawn with the reserved seed 9001 (or SEED),
+    by ``generator`` (a run's own, so that its ownship flies the airspeed its airframe can;
+    default: the default generator)."""
     if not name.startswith("mc:"):
         return resolve_suite(name)
     parts = name.split(":")[1:]
@@ -123,7 +131,7 @@ def resolve_eval_suite(name: str) -> EncounterSuite:
         count = seed = 0
     if len(parts) > 2 or count < 1:
         raise EvalError(f"suite {name!r}: a Monte Carlo suite is mc:N or mc:N:SEED with N ≥ 1")
-    return generate_suite("mc", count, seed)
+    return generate_suite("mc", count, seed, generator)
 
 
 def first_encounters(suite: EncounterSuite, count: int | None) -> EncounterSuite:
