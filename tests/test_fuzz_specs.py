@@ -17,6 +17,16 @@ SPEC = json.loads(resolve_suite("smoke")[0].model_dump_json())
 LEAVES = paths_of(SPEC)
 
 
+def leaf(path: tuple):
+    value = SPEC
+    for key in path:
+        value = value[key]
+    return value
+
+
+NUMBERS = [path for path in LEAVES if isinstance(leaf(path), int | float)]
+
+
 def fly_a_little(spec) -> None:
     """A validated spec must fly: reset and a few frames of the world, outcomes measured."""
     world = EncounterWorld(PinholeCamera())
@@ -58,6 +68,18 @@ def test_any_field_of_a_real_spec_replaced_by_anything_is_refused_or_flies(
     tmp_path_factory, path, value
 ):
     file = tmp_path_factory.mktemp("field") / "fuzzed.json"
+    file.write_text(json.dumps(replaced(SPEC, path, value)))
+    spec = load_or_refuse(load_spec, file)
+    if spec is not None:
+        fly_a_little(spec)
+
+
+@FUZZ
+@given(path=st.sampled_from(NUMBERS), value=nasty_numbers)
+def test_any_number_of_a_real_spec_replaced_by_a_nasty_one_is_refused_or_flies(
+    tmp_path_factory, path, value
+):
+    file = tmp_path_factory.mktemp("number") / "fuzzed.json"
     file.write_text(json.dumps(replaced(SPEC, path, value)))
     spec = load_or_refuse(load_spec, file)
     if spec is not None:
