@@ -105,3 +105,39 @@ def test_an_interrupted_policy_training_says_what_it_keeps(tmp_path, monkeypatch
     (tmp_path / "run" / "checkpoint.pkl").write_bytes(b"")
     with pytest.raises(Interrupted, match="with --resume goes on"):
         training.train(config, tmp_path / "run", resume=True)
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ("track", "eval", "--suite", "smoke", "--json", "{tmp}/t.json", "--record", "{tmp}/r.txt"),
+        ("track", "eval", "--suite", "{tmp}/suite.json", "--json", "{tmp}/suite.json"),
+        ("detector", "eval", "--data", "{tmp}", "--method", "sr", "--json", "{tmp}/e.jsonl"),
+        (
+            "detector",
+            "eval",
+            "--data",
+            "{tmp}",
+            "--method",
+            "sr",
+            "--json",
+            "{tmp}/e.json",
+            "--plot",
+            "{tmp}/p.pdf",
+        ),
+    ],
+    ids=["track eval --record", "track eval over its suite", "detector eval", "--plot"],
+)
+def test_evaluations_check_every_output_before_any_work(skydodge, tmp_path, args):
+    suite = tmp_path / "suite.json"
+    assert skydodge("sim", "suite", "--count", "1", "--out", suite)[0] == 0
+    code, output = skydodge(*(arg.format(tmp=tmp_path) for arg in args))
+    assert code == 2 and ("must end in" in output or "would overwrite" in output), output
+    assert sorted(path.name for path in tmp_path.iterdir()) == ["suite.json"]
+
+
+def test_track_replay_refuses_to_write_its_figures_over_the_recording(skydodge, tmp_path):
+    recording = tmp_path / "r.npz"
+    np.savez(recording, x=np.zeros(1))
+    code, output = skydodge("track", "replay", recording, "--json", recording)
+    assert code == 2 and "must end in .json" in output

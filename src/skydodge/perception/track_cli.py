@@ -19,6 +19,7 @@ import typer
 from rich.console import Console
 
 from skydodge.config import atomic_write_text
+from skydodge.outputs import check_output_file
 from skydodge.sim.presets import CAMERA_CONFIG_HELP, CameraName
 
 if TYPE_CHECKING:
@@ -75,7 +76,6 @@ def track_run(
     chosen blob, track with its 2-σ ellipse, predicted path and τ."""
     from skydodge.envs.avoid import load_env_config
     from skydodge.eval.video import VIDEO_SUFFIXES, write_video
-    from skydodge.outputs import check_output_file
     from skydodge.perception.track_eval import EncounterDetector, SourceSpec, fly_unequipped
     from skydodge.perception.tracked import TrackedObserver
     from skydodge.sim.encounters import resolve_suite
@@ -131,6 +131,10 @@ def track_eval(
     from skydodge.perception.track_eval import SourceSpec, evaluate_tracking
     from skydodge.sim.encounters import resolve_suite
 
+    inputs = [suite, config, tracker, weights]
+    check_output_file(json_out, [".json"], inputs, "--json")
+    if record is not None:  # written last, so checked first
+        check_output_file(record, [".npz"], inputs, "--record")
     encounters = resolve_suite(suite)
     settings = load_env_config(config, camera and camera.value)
     meta = {"suite": encounters.name, "method": method, "weights": weights and str(weights)}
@@ -172,6 +176,7 @@ def track_replay(
     from skydodge.perception.recording import Recording
     from skydodge.perception.track_eval import replay_tracking
 
+    check_output_file(json_out, [".json"], [detections, tracker], "--json")
     recording = Recording.load(detections)
     method, tracking = recording.meta["method"], tracker_config(tracker)
     results = provenance(method, tracking) | replay_tracking(

@@ -114,8 +114,14 @@ def detector_eval(
     each after the first also holds ``paired_with_first``: which targets it and the first find
     (``metrics.paired_detections``), the comparison that tells two close models apart.
     """
+    from skydodge.outputs import check_output_file
     from skydodge.perception.saliency.evaluate import evaluate_detectors
 
+    inputs = [data, *(weights or [])]
+    check_output_file(json_out, [".json"], inputs, "--json")
+    for path, suffix, option in ((plot, ".png", "--plot"), (markdown, ".md", "--markdown")):
+        if path is not None:
+            check_output_file(path, [suffix], inputs, option)
     results = evaluate_detectors(data, method, weights or [], limit, progress=True)
     payload = results[0] if len(results) == 1 else results
     atomic_write_text(json_out, json.dumps(payload, indent=1))
