@@ -68,6 +68,6 @@ def run(app: typer.Typer) -> None:
             raise
         console.print(
             f"[bold red]unexpected error:[/] {type(error).__name__}: {escape(str(error))} "
-            "(a bug, or a case skydodge does not foresee: rerun with --debug for the traceback)"
+            "(a bug, or a case skydodge does not foresee: `skydodge --debug …` shows its traceback)"
         )
         raise SystemExit(1) from None
