@@ -20,6 +20,7 @@ from skydodge.config import atomic_write_text
 from skydodge.control.cli import demos_app, policy_app
 from skydodge.errors import SkydodgeError
 from skydodge.eval.cli import eval_command
+from skydodge.exit_cli import debug_option, run
 from skydodge.perception.saliency.cli import data_app, detector_app
 from skydodge.perception.track_cli import track_app
 from skydodge.sim.presets import CAMERA_CONFIG_HELP, CAMERA_HELP, CameraName
@@ -43,6 +44,7 @@ app.command("cockpit")(cockpit_command)
 app.command("fly")(fly_command)
 app.command("sitl")(sitl_command)
 bench_app.command("companion")(bench_companion_command)
+app.callback()(debug_option)
 console = Console()
 
 ConfigOption = Annotated[
@@ -230,12 +232,14 @@ def sim_render(
 ) -> None:
     """Render one encounter, flown unequipped, with the ground-truth overlay."""
     from skydodge.envs.avoid import load_env_config
-    from skydodge.eval.video import VideoWriter
+    from skydodge.eval.video import VIDEO_SUFFIXES, VideoWriter
+    from skydodge.outputs import check_output_file
     from skydodge.sim.encounters import load_spec, resolve_suite
     from skydodge.viz.flight import draw_flight
 
     if (suite is None) == (spec is None):
         raise SkydodgeError("give exactly one of --suite or --spec")
+    check_output_file(out, VIDEO_SUFFIXES, [suite, spec, config], "--out")
     encounter = load_spec(spec) if spec else resolve_suite(suite)[index]
     settings = load_env_config(config, camera_name(camera))
     with VideoWriter(out, fps=settings.frame_rate_hz) as video:
@@ -361,12 +365,8 @@ def bench_pipeline(
 
 
 def main() -> None:
-    """Entry point: run the app, turning skydodge errors into one clear line and exit code 2."""
-    try:
-        app()  # usage errors are Typer's to report; it exits itself
-    except SkydodgeError as error:
-        console.print(f"[bold red]error:[/] {error}")
-        raise SystemExit(2) from None
+    """Entry point: run the app, every error one line with its exit code (``exit_cli.py``)."""
+    run(app)
 
 
 if __name__ == "__main__":

@@ -42,7 +42,8 @@ def eval_command(
         str,
         typer.Option(
             help="Shipped suite, suite file, or mc:N[:SEED] (N Monte Carlo encounters, half "
-            "colliding, every intruder type; seed 9001 unless given)."
+            "colliding, every intruder type; seed 9001 unless given; drawn by the --config's "
+            "[generator], so a JSBSim run's ownship flies its airframe's speed)."
         ),
     ],
     agent: Annotated[AgentChoice, typer.Option(help="Who flies.")],
@@ -90,15 +91,20 @@ def eval_command(
 ) -> None:
     """Fly an agent over a suite: NMAC rate, risk ratio, induced NMACs, success, miss distance.
 
-    Records are saved as they come; running the same command again resumes an interrupted run.
-    The results are the same, bit for bit, whatever the backend and the number of workers.
+    The records of each chunk are saved as it finishes; Ctrl-C keeps them (not the chunks in
+    flight), and the same command, with any --chunk, resumes. The results are the same, bit for
+    bit, whatever the backend and the number of workers.
     """
     from skydodge.config import load_toml, validate
     from skydodge.envs.avoid import load_env_config
     from skydodge.eval.runner import RunConfig, first_encounters, resolve_eval_suite, run_suite
     from skydodge.eval.runner import summary as eval_summary
+    from skydodge.outputs import check_output_file
     from skydodge.perception.tracker import TrackerConfig
 
+    inputs = [suite, config, tracker, policy, detector]
+    check_output_file(json_out, [".json"], inputs, "--json")
+    check_output_file(json_out.with_suffix(".jsonl"), [".jsonl"], inputs, "the records file")
     run = validate(
         RunConfig,
         {
@@ -109,8 +115,9 @@ def eval_command(
         },
         "command-line options",
     )
-    encounters = first_encounters(resolve_eval_suite(suite), count)
-    if len(encounters) < len(resolve_eval_suite(suite)):
+    whole = resolve_eval_suite(suite, run.env.generator)
+    encounters = first_encounters(whole, count)
+    if len(encounters) < len(whole):
         suite = f"{suite} (first {count})"
     records = json_out.with_suffix(".jsonl")
     done = run_suite(

@@ -15,6 +15,8 @@ from types import TracebackType
 import imageio.v2 as imageio
 import numpy as np
 
+VIDEO_SUFFIXES = (".mp4", ".mkv", ".mov", ".avi", ".gif")  # ffmpeg's containers, and GIF
+
 
 class VideoWriter:
     """``with VideoWriter(path, fps) as video: video.append(frame)``: RGB uint8 frames encoded to
@@ -38,7 +40,7 @@ class VideoWriter:
             options: dict = {"fps": self.fps}
             if self.path.suffix.lower() == ".gif":  # Pillow's GIF writer takes milliseconds
                 options = {"duration": 1000.0 / self.fps, "loop": 0}
-            elif self.path.suffix.lower() in (".mp4", ".mkv", ".mov", ".avi"):
+            elif self.path.suffix.lower() in VIDEO_SUFFIXES:
                 # H.264 at constant quality (CRF 23, the x264 default): sharp enough to read the
                 # overlays, ~20× smaller than imageio's quality=8 on noisy sensor frames.
                 options |= {

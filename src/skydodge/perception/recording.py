@@ -124,13 +124,20 @@ class Recording:
         try:
             arrays = read_npz_arrays(path)
             meta = json.loads(str(arrays["meta"]))
+            if not isinstance(meta, dict):
+                raise ValueError(f"its meta is not a JSON object: {str(arrays['meta'])[:40]}")
             if meta.get("format") != FORMAT:
                 raise ValueError(f"format {meta.get('format')!r}, expected {FORMAT!r}")
             missing = sorted({"suite", "method", "seed", "env_config"} - meta.keys())
             if missing:
                 raise ValueError(f"its meta lacks {', '.join(missing)}")
             encounters = list(_encounters(meta, arrays))
-        except (OSError, ValueError, KeyError, IndexError, TypeError) as error:
+        except KeyError as error:  # its str() is the bare key
+            raise PerceptionError(
+                f"{path} is not a detections recording (`skydodge track eval --record`): "
+                f"it has no {error.args[0]!r}"
+            ) from None
+        except (OSError, ValueError, IndexError, TypeError) as error:
             raise PerceptionError(f"{path} is not a detections recording: {error}") from None
         meta = {k: v for k, v in meta.items() if k not in ("kinds", "drop_seeds")}
         return cls(meta, encounters, str(path))

@@ -114,8 +114,14 @@ def detector_eval(
     each after the first also holds ``paired_with_first``: which targets it and the first find
     (``metrics.paired_detections``), the comparison that tells two close models apart.
     """
+    from skydodge.outputs import check_output_file
     from skydodge.perception.saliency.evaluate import evaluate_detectors
 
+    inputs = [data, *(weights or [])]
+    check_output_file(json_out, [".json"], inputs, "--json")
+    for path, suffix, option in ((plot, ".png", "--plot"), (markdown, ".md", "--markdown")):
+        if path is not None:
+            check_output_file(path, [suffix], inputs, option)
     results = evaluate_detectors(data, method, weights or [], limit, progress=True)
     payload = results[0] if len(results) == 1 else results
     atomic_write_text(json_out, json.dumps(payload, indent=1))
@@ -128,29 +134,30 @@ def detector_eval(
 @detector_app.command("predict")
 def detector_predict(
     input: Annotated[Path, typer.Option("--input", help="An image file or a folder of images.")],
-    out: Annotated[Path, typer.Option(help="Folder for the saliency maps (8-bit PNG, same stem).")],
-    method: Annotated[str, typer.Option(help="cnn, u2netp, sr, fg, ft or tophat.")] = "tophat",
+    out: Annotated[
+        Path,
+        typer.Option(
+            help="Folder for the saliency maps (8-bit PNG, same stem; images that share a stem "
+            "keep their suffix too: x.jpg.png). Written only when every image was read."
+        ),
+    ],
+    method: Annotated[str, typer.Option(help="cnn, u2netp, sr, fg, ft or tophat.")] = "cnn",
     weights: WeightsOption = None,
 ) -> None:
     """Run a detector on your own images (any size, RGB or greyscale)."""
-    import numpy as np
-
+    from skydodge.outputs import check_output_folder
     from skydodge.perception.saliency import make_method
-    from skydodge.perception.saliency.data import IMAGE_SUFFIXES, read_image, write_png
+    from skydodge.perception.saliency.predict import predict_folder
 
-    detector = make_method(method, weights)
+    check_output_folder(out, [input], "--out")
     if input.is_dir():
-        paths = sorted(p for p in input.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+        paths = sorted(input.iterdir())
     elif input.is_file():
         paths = [input]
     else:
         raise PerceptionError(f"input not found: {input}")
-    if not paths:
-        raise PerceptionError(f"no images ({', '.join(IMAGE_SUFFIXES)}) in {input}")
-    for path in track(paths, description=f"{method} saliency", transient=True):
-        saliency = detector.predict(read_image(path))
-        write_png(out / f"{path.stem}.png", np.round(saliency * 255).astype(np.uint8))
-    console.print(f"wrote {len(paths)} saliency maps to {out}")
+    written = predict_folder(make_method(method, weights), paths, out, progress=True)
+    console.print(f"wrote {len(written)} saliency maps to {out}")
 
 
 @detector_app.command("compare")
@@ -254,7 +261,17 @@ def detector_train(
             },
             "detector train options",
         )
-    history = train(data, out, settings, val, resume, threads=threads, init=init)
+    try:
+        history = train(data, out, settings, val, resume, threads=threads, init=init)
+    except KeyboardInterrupt:
+        from skydodge.errors import Interrupted
+
+        checkpoint = out.with_name(out.name + ".ckpt")  # written as each epoch ends
+        if checkpoint.exists():
+            raise Interrupted(
+                f"interrupted: {checkpoint} holds the last finished epoch; add --resume to go on"
+            ) from None
+        raise Interrupted("interrupted before the first epoch ended: nothing to resume") from None
     console.print(f"wrote {out} after {len(history)} epochs (log {out}.csv)")
     from skydodge.perception.saliency.size import calibration_path
 
@@ -415,11 +432,13 @@ def diagnose_misses(
     """Show the targets a detector misses: a grid of enlarged crops, each beside its exact
     mask, captioned with its frame, intruder, range, pixels and peak saliency inside the mask
     (``diagnose.find_misses``)."""
+    from skydodge.outputs import check_output_file
     from skydodge.perception.saliency import make_method
     from skydodge.perception.saliency.data import SaliencyDataset
     from skydodge.perception.saliency.diagnose import find_misses, misses_figure
     from skydodge.viz.gallery import write_bgr_png
 
+    check_output_file(out, [".png"], [data, weights], "--out")
     sides = {"below": False, "above": True, "any": None}
     if horizon not in sides:
         raise PerceptionError(f"--horizon must be below, above or any, got {horizon!r}")
