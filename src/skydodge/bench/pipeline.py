@@ -76,7 +76,7 @@ def run_pipeline_benchmark(
     # (a 10-encounter suite in one default 100-encounter batch leaves a worker idle); the same
     # batches for both figures, so that their ratio is the pool's alone.
     # (JSBSim flies one encounter at a time.)
-    chunk = min(RunConfig.model_fields["chunk"].default, -(-suite_encounters // 2))
+    chunk = max(1, min(RunConfig.model_fields["chunk"].default, -(-suite_encounters // 2)))
     run = RunConfig(agent=agent, env=config, chunk=1 if config.backend == "jsbsim" else chunk)
     with Progress(transient=True, disable=not progress) as bar:
         task = bar.add_task(f"control loop of {agent.name}", total=3)
