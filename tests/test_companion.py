@@ -25,6 +25,7 @@ from skydodge.companion.mavlink import (
     AutopilotLink,
     Command,
     Telemetry,
+    VehicleClock,
     VehicleLink,
 )
 from skydodge.companion.registration import ImageRegistration
@@ -335,3 +336,17 @@ def test_a_live_source_drops_the_frames_it_had_no_time_for():
         video.close()
     finally:
         server.close()
+
+
+def test_an_attitude_read_late_is_judged_by_when_the_vehicle_sent_it():
+    """A companion stalled for seconds reads the queued messages at once: stamped on reading
+    they would look fresh after the link went silent (the loop test's MAVLink cut, under load)."""
+    clock = VehicleClock()
+    assert clock.local(10.0, arrived=100.02) == pytest.approx(100.02)  # 20 ms on the way
+    assert clock.local(10.1, arrived=100.11) == pytest.approx(100.11)  # a faster delivery
+    late = clock.local(10.2, arrived=105.0)  # sent 0.1 s later, read 4.9 s later
+    assert late == pytest.approx(100.21)
+    guard = Guard(GuardConfig(), max_bank=0.5, max_heading_change=1.0)
+    telemetry = Telemetry(heartbeat_at=105.0, mode=AUTO, attitude=(0, 0, 0), attitude_at=late)
+    assert guard.refusal(105.0, frame_arrived=105.0, telemetry=telemetry) == "attitude stale"
+    assert clock.local(0.5, arrived=106.0) == pytest.approx(106.0)  # the vehicle rebooted

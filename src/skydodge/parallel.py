@@ -54,6 +54,9 @@ def stop(pool: ProcessPoolExecutor) -> None:
             process.terminate()
     for process in processes:
         process.join(timeout=5)
+    # With its processes gone, the pool's manager thread ends at once; joined here, it cannot
+    # be woken through a pipe already closed by the interpreter's exit (an OSError at exit).
+    pool.shutdown(wait=True)
 
 
 def threads_per_worker(workers: int) -> int:

@@ -84,8 +84,9 @@ def open_link(url: str, source_component: int) -> mavutil.mavfile:
 
 @dataclass
 class Telemetry:
-    """What the companion knows of the vehicle; each reading with its arrival time
-    (``time.monotonic()``; None: never received)."""
+    """What the companion knows of the vehicle; each reading with its time
+    (``time.monotonic()``: the heartbeat's arrival, the attitude's measurement as the
+    :class:`VehicleClock` places it; None: never received)."""
 
     heartbeat_at: float | None = None
     mode: int | None = None
@@ -99,6 +100,28 @@ class Telemetry:
     acks: list[tuple[int, int]] = field(default_factory=list)  # (command, result)
 
 
+class VehicleClock:
+    """When, on this computer's clock, the vehicle sent a message stamped ``time_boot_ms``.
+
+    An attitude must be judged by when it was measured, not when it was read: a companion
+    stalled for seconds (a slow frame, a busy CPU) reads the messages queued meanwhile all at
+    once, and stamped on reading they would look fresh after the link had gone silent. The
+    offset between the two clocks is taken as the smallest ``arrival − sent`` seen (the link's
+    fastest delivery), so a message read late is seen as late. A vehicle clock that jumps back
+    (a reboot) starts the estimate again."""
+
+    def __init__(self) -> None:
+        self._offset = math.inf
+        self._last_sent = -math.inf
+
+    def local(self, sent_s: float, arrived: float) -> float:
+        if sent_s < self._last_sent - 1.0:
+            self._offset = math.inf
+        self._last_sent = sent_s
+        self._offset = min(self._offset, arrived - sent_s)
+        return sent_s + self._offset
+
+
 class AutopilotLink:
     """The companion's end of the link (module docstring)."""
 
@@ -107,6 +130,7 @@ class AutopilotLink:
         self.connection = open_link(url, COMPANION_COMPONENT)
         self.telemetry = Telemetry()
         self._heartbeat_sent = -math.inf
+        self._vehicle_clock = VehicleClock()
 
     def poll(self) -> Telemetry:
         """Read every message waiting, without blocking; send our heartbeat when it is due."""
@@ -126,7 +150,8 @@ class AutopilotLink:
                 custom = message.base_mode & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
                 seen.mode = message.custom_mode if custom else None
             elif kind == "ATTITUDE":
-                seen.attitude, seen.attitude_at = (message.roll, message.pitch, message.yaw), now
+                seen.attitude = (message.roll, message.pitch, message.yaw)
+                seen.attitude_at = self._vehicle_clock.local(message.time_boot_ms / 1000, now)
             elif kind == "GLOBAL_POSITION_INT":
                 seen.position = (message.lat * 1e-7, message.lon * 1e-7, message.alt * 1e-3)
             elif kind == "VFR_HUD":
