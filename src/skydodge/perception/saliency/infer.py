@@ -140,8 +140,8 @@ class LearnedSaliency(SaliencyMethod):
     a ``.onnx`` beside it is used when it is current). Images of any size are padded by
     reflection to multiples of :data:`STRIDE` and the map cropped back. Its size calibration
     (``size.py``) is the one beside the weights, if any; ``calibrated=False`` ignores it (to fit
-    a new one). ``max_pixels`` bounds the pixels one run of the network sees: a larger frame
-    (the ``daa`` camera's 5 Mpx, whose activations take 1.5 GB) runs in tiles.
+    a new one). ``max_pixels`` bounds the pixels of one image that one run of the network sees: a
+    larger frame (the ``daa`` camera's 5 Mpx, whose activations take 1.5 GB) runs in tiles.
     """
 
     def __init__(
@@ -177,14 +177,14 @@ class LearnedSaliency(SaliencyMethod):
         return self.predict_batch([image])[0]
 
     def predict_batch(self, images: Sequence[np.ndarray]) -> list[np.ndarray]:
-        """Images of one size run as one batch; mixed sizes run one by one. A batch larger
-        than :attr:`max_pixels` runs in tiles (:func:`tiles`)."""
+        """Images of one size run as one batch; mixed sizes run one by one. Images larger
+        than :attr:`max_pixels` run in tiles (:func:`tiles`), each tile for the whole batch."""
         images = [as_rgb(image) for image in images]
         if len({image.shape for image in images}) > 1:
             return [self.predict(image) for image in images]
         height, width = images[0].shape[:2]
         pixels = network_input(images)
-        if pixels.shape[0] * pixels.shape[2] * pixels.shape[3] <= self.max_pixels:
+        if pixels.shape[2] * pixels.shape[3] <= self.max_pixels:
             saliency = self._run(pixels)
         else:
             saliency = np.empty((pixels.shape[0], 1, *pixels.shape[2:]), np.float32)
