@@ -13,7 +13,8 @@ Its outcome is therefore measured exactly as the in-process vision agent's is.
 
 For the companion's failsafes it can cut its video (the stream ends and refuses new clients)
 or its MAVLink (it goes silent, and counts but no longer executes what it is sent) at given
-simulated times, and measures how long commands kept arriving after each cut.
+simulated times, and measures how long heading commands kept arriving after each cut (a mode
+change back to the mission is counted apart: it is the hand-back, not a command to fly).
 """
 
 from __future__ import annotations
@@ -333,7 +334,12 @@ def summary(vehicle: SimulatedVehicle, flight) -> dict[str, Any]:
     cuts = []
     for index, cut in enumerate(vehicle.cuts):
         began = log.cut_started.get(index)
-        after = [wall - began for wall, sim, _ in log.commands if began and cut.active(sim)]
+        during = [
+            (wall - began, kind) for wall, sim, kind in log.commands if began and cut.active(sim)
+        ]
+        # The avoider's commands must stop; a mode change back to the mission is the hand-back
+        # the autopilot expects, and is counted apart.
+        after = [seconds for seconds, kind in during if kind == "heading"]
         cuts.append(
             {
                 "kind": cut.kind,
@@ -342,6 +348,7 @@ def summary(vehicle: SimulatedVehicle, flight) -> dict[str, Any]:
                 "happened": began is not None,
                 "commands_after_cut": len(after),
                 "last_command_after_cut_s": max(after, default=0.0),
+                "mode_changes_after_cut": len(during) - len(after),
             }
         )
     engaged = float(flight.engaged[0])
