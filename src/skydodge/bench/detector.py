@@ -75,7 +75,7 @@ def untrained_u2netp(folder: Path) -> Path:
 
 def camera_figures(seconds: float, cameras: list[str]) -> dict[str, float]:
     """The CNN's frames/s on each camera preset's whole frames (module docstring)."""
-    from skydodge.bench.sim import encounter_scenes, interleaved_rates
+    from skydodge.bench.sim import encounter_scenes, in_turn, interleaved_rates
     from skydodge.envs.avoid import EnvConfig
     from skydodge.sim.camera import PinholeCamera
     from skydodge.sim.render import Renderer
@@ -87,12 +87,12 @@ def camera_figures(seconds: float, cameras: list[str]) -> dict[str, float]:
         config = EnvConfig(camera_preset=name)
         renderer = Renderer(PinholeCamera(config.camera), config.render, seed=0)
         by_camera[name] = [renderer.render(scene)[0] for scene in scenes]
-    works = {name: _one_frame(detector, images) for name, images in by_camera.items()}
+    works = {name: in_turn(detector.predict, images) for name, images in by_camera.items()}
     if "daa" in by_camera:
         from skydodge.perception.saliency.infer import LearnedSaliency
 
         untiled = LearnedSaliency("cnn", default_weights("cnn"), "onnx", max_pixels=1 << 62)
-        works["daa_untiled"] = _one_frame(untiled, by_camera["daa"])
+        works["daa_untiled"] = in_turn(untiled.predict, by_camera["daa"])
     rates = interleaved_rates(works, seconds)
     figures = {f"fps_cnn_{name.replace('-', '_')}": fps for name, fps in rates.items()}
     for name in cameras:
@@ -101,24 +101,14 @@ def camera_figures(seconds: float, cameras: list[str]) -> dict[str, float]:
     return figures
 
 
-def _one_frame(method: SaliencyMethod, images: list[np.ndarray]):
-    turn = iter(range(1 << 62))
-
-    def work() -> int:
-        method.predict(images[next(turn) % len(images)])
-        return 1
-
-    return work
-
-
 def run_detector_benchmark(
     seconds: float = 3.0, progress: bool = True, cameras: list[str] | None = None
 ) -> dict[str, float]:
     """Every figure of the module docstring; the presets' at ``cameras`` (default all; paper,
     the ratios' reference, always)."""
-    from skydodge.sim.presets import CAMERA_PRESETS
+    from skydodge.bench.sim import preset_names
 
-    cameras = ["paper", *(c for c in cameras or CAMERA_PRESETS if c != "paper")]
+    cameras = preset_names(cameras)
     images = frames()
     with tempfile.TemporaryDirectory() as folder:
         try:

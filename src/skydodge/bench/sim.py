@@ -69,6 +69,27 @@ def interleaved_rates(works: dict[str, Callable[[], int]], seconds: float) -> di
     return best
 
 
+def in_turn(call: Callable[[object], object], items: list) -> Callable[[], int]:
+    """A work for :func:`rate`: ``call`` on the next of ``items`` (cycling), one unit a call."""
+    turn = iter(range(1 << 62))
+
+    def work() -> int:
+        call(items[next(turn) % len(items)])
+        return 1
+
+    return work
+
+
+def preset_names(cameras: list[str] | None) -> list[str]:
+    """The camera presets to measure: ``paper`` first (the ratios' reference, always), then
+    ``cameras`` (default: every preset); an unknown name is refused."""
+    names = ["paper", *(c for c in cameras or CAMERA_PRESETS if c != "paper")]
+    unknown = [c for c in names if c not in CAMERA_PRESETS]
+    if unknown:
+        raise SkydodgeError(f"unknown camera presets {unknown}; choose from {list(CAMERA_PRESETS)}")
+    return names
+
+
 def single_env_rate(seconds: float) -> float:
     env = AvoidEnv(EnvConfig())
     env.reset(seed=0)
@@ -142,16 +163,8 @@ def camera_render_figures(seconds: float, cameras: list[str]) -> dict[str, float
         figures[f"renderer_mb_{key}"] = held / 2**20
         figures[f"render_peak_mb_{key}"] = peak / 2**20
 
-    def one_frame(renderer: Renderer) -> Callable[[], int]:
-        turn = iter(range(1 << 62))
-
-        def work() -> int:
-            renderer.render(scenes[next(turn) % len(scenes)])
-            return 1
-
-        return work
-
-    rates = interleaved_rates({name: one_frame(r) for name, r in renderers.items()}, seconds)
+    works = {name: in_turn(renderer.render, scenes) for name, renderer in renderers.items()}
+    rates = interleaved_rates(works, seconds)
     for name, fps in rates.items():
         key = name.replace("-", "_")
         figures[f"render_fps_{key}"] = fps
@@ -228,10 +241,7 @@ def run_sim_benchmark(
 ) -> dict[str, float]:
     """All figures of this benchmark, measured in one run (module docstring), the render rates
     at the camera presets ``cameras`` (default all; paper always, the ratios' reference)."""
-    cameras = ["paper", *(c for c in cameras or CAMERA_PRESETS if c != "paper")]
-    unknown = [c for c in cameras if c not in CAMERA_PRESETS]
-    if unknown:
-        raise SkydodgeError(f"unknown camera presets {unknown}; choose from {list(CAMERA_PRESETS)}")
+    cameras = preset_names(cameras)
     steps = [
         ("sim_steps_per_s", lambda: single_env_rate(seconds)),
         ("sim_steps_per_s_batched", lambda: vector_env_rate(seconds, num_envs)),
