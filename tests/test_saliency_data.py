@@ -87,9 +87,9 @@ def test_an_interrupted_generation_resumes_to_the_same_dataset(tmp_path, monkeyp
 def test_looks_share_out_the_sceneries_asked_for(looks, sceneries, distinct):
     """Each scenery seed is its own terrain and clouds: as many as asked, at most one a look,
     every one of them used."""
-    from skydodge.perception.saliency.data import _draw_looks
+    from skydodge.perception.saliency.data import draw_looks
 
-    drawn = _draw_looks(looks, ["clear", "dusk"], np.random.default_rng(0), sceneries)
+    drawn = draw_looks(looks, ["clear", "dusk"], np.random.default_rng(0), sceneries)
     assert len(drawn) == looks and len({look.scenery_seed for look in drawn}) == distinct
 
 

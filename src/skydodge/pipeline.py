@@ -65,8 +65,9 @@ from skydodge.control.engage import EngagedPolicy
 from skydodge.control.pilots import PilotConfig, ScriptedPilot
 from skydodge.control.policy import Policy
 from skydodge.envs.avoid import STATE_FEATURES, EnvConfig
+from skydodge.perception.motion.detector import MotionDetector
 from skydodge.perception.saliency import SaliencyMethod, make_method
-from skydodge.perception.tracked import TrackedObserver
+from skydodge.perception.tracked import FRAME_LOST, TrackedObserver
 from skydodge.perception.tracker import TrackerConfig
 from skydodge.shipped import POLICY, shipped
 
@@ -232,15 +233,22 @@ class VisionAgent:
 
 
 class CameraObserver:
-    """The vision agent's :class:`Observer`: the saliency detector, then the Kalman tracker
-    (``perception/tracked.py``) turning its maps and the attitude into the observation, with
-    the geometry of the camera of ``env`` (which must be the renderer's)."""
+    """The vision agent's :class:`Observer`: a detector, then the Kalman tracker
+    (``perception/tracked.py``) turning its candidates and the attitude into the observation,
+    with the geometry of the camera of ``env`` (which must be the renderer's).
 
-    def __init__(self, detector: SaliencyMethod, env: EnvConfig, tracker: TrackerConfig) -> None:
+    The detector is either a saliency method (``perception/saliency/``: one frame in, a map
+    out, whose blobs are the candidates) or the motion detector (``perception/motion/``: the
+    frames and the attitude in, candidates out, each encounter's past frames kept). Either way
+    the tracker sees candidates, and the time to find them counts as the detector's."""
+
+    def __init__(
+        self, detector: SaliencyMethod | MotionDetector, env: EnvConfig, tracker: TrackerConfig
+    ) -> None:
         self.detector = detector
         self.env, self.tracker = env, tracker
         self.tracked: TrackedObserver | None = None  # the tracks, after reset
-        self.maps: list[np.ndarray | None] = []  # the last frame's saliency maps (None: skipped)
+        self._maps: list[np.ndarray | None] = []  # the last saliency maps (None: skipped)
         self._seconds = {"detector": 0.0, "tracker": 0.0}
 
     def reset(self, seeds: Sequence[int]) -> None:
@@ -250,23 +258,39 @@ class CameraObserver:
             num=len(seeds),
             size_calibration=self.detector.size_calibration,
         )
+        if isinstance(self.detector, MotionDetector):
+            self.detector.reset(len(seeds))
         self._seconds = {"detector": 0.0, "tracker": 0.0}
 
     def observe(self, frames: np.ndarray, attitude: np.ndarray, active: np.ndarray) -> np.ndarray:
         start = time.perf_counter()
-        rows = np.flatnonzero(active)
-        maps: list[np.ndarray | None] = [None] * len(frames)  # None: no frame (the tracker coasts)
-        if len(rows):
-            found = self.detector.predict_batch([frames[row] for row in rows])
-            for row, saliency in zip(rows, found, strict=True):
-                maps[row] = saliency
+        shown = [frame if on else None for frame, on in zip(frames, active, strict=True)]
+        if isinstance(self.detector, MotionDetector):
+            found = self.detector.detect(shown, attitude)
+        else:
+            rows = np.flatnonzero(active)
+            self._maps = [None] * len(frames)
+            if len(rows):
+                for row, saliency in zip(
+                    rows, self.detector.predict_batch([frames[row] for row in rows]), strict=True
+                ):
+                    self._maps[row] = saliency
+            found = [None if m is None else self.tracked.candidates(m) for m in self._maps]
+        found = [FRAME_LOST if f is None else f for f in found]  # the tracker coasts
         middle = time.perf_counter()
         roll, pitch, heading = attitude.T
-        observation = self.tracked.observe_maps(maps, roll, heading, pitch)
-        self.maps = maps
+        observation = self.tracked.observe_candidates(found, roll, heading, pitch)
         self._seconds["detector"] += middle - start
         self._seconds["tracker"] += time.perf_counter() - middle
         return observation
+
+    @property
+    def maps(self) -> list[np.ndarray | None]:
+        """The last frame's detection maps, for drawing: the saliency maps, or the motion
+        detector's patch probabilities pasted into the frame."""
+        if isinstance(self.detector, MotionDetector):
+            return [self.detector.last_map(row) for row in range(len(self.detector.histories))]
+        return self._maps
 
     def timings(self) -> dict[str, float]:
         return dict(self._seconds)
@@ -329,7 +353,21 @@ def make_agent(
     if threads and "torch" in sys.modules:  # an SB3 policy (or a PyTorch detector) loaded it
         sys.modules["torch"].set_num_threads(threads)
     if spec.name == "vision":
-        detector = make_method("cnn", spec.detector, threads=threads)
-        observer = CameraObserver(detector, env, tracker or TrackerConfig())
+        observer = CameraObserver(
+            make_detector(spec.detector, env, threads), env, tracker or TrackerConfig()
+        )
         return VisionAgent(observer, policy, rate)
     return StateAgent(EngagedPolicy(policy, rate) if spec.name == "oracle" else policy)
+
+
+def make_detector(
+    weights: str | None, env: EnvConfig, threads: int = 0
+) -> SaliencyMethod | MotionDetector:
+    """The vision agent's detector for the camera of ``env``: the weights file's (a motion
+    detector's or a saliency CNN's, told apart by their contents), or by default the shipped
+    single-frame CNN."""
+    from skydodge.perception.motion.network import is_motion_weights
+
+    if weights is not None and is_motion_weights(Path(weights)):
+        return MotionDetector(env.camera, Path(weights), threads=threads)
+    return make_method("cnn", weights, threads=threads)

@@ -20,6 +20,7 @@ from rich.table import Table
 
 from skydodge.config import atomic_write_text
 from skydodge.perception import PerceptionError
+from skydodge.perception.motion.cli import motion_app
 from skydodge.sim.presets import CAMERA_HELP, CameraName
 from skydodge.viz.tables import METRICS, detector_table, number, plot_curves
 
@@ -30,6 +31,7 @@ diagnose_app = typer.Typer(
     help="Why a detector scores what it scores: the diagnoses the model cards quote.",
 )
 detector_app.add_typer(diagnose_app, name="diagnose")
+detector_app.add_typer(motion_app, name="motion")
 console = Console()
 
 MethodOption = Annotated[

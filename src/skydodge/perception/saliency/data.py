@@ -311,7 +311,7 @@ def generate_dataset(
     frames = _draw_frames(
         count, empty_fraction, np.random.default_rng(streams[0]), seed, looks, camera_config
     )
-    look_list = _draw_looks(looks, presets, np.random.default_rng(streams[1]), sceneries, lens)
+    look_list = draw_looks(looks, presets, np.random.default_rng(streams[1]), sceneries, lens)
     # Frames rendered at once: 32, fewer for a large camera (each holds its image and truth).
     per_batch = max(
         1, min(32, FRAME_BATCH_BYTES // (8 * camera_config.width * camera_config.height))
@@ -384,7 +384,7 @@ def _camera(config=None):
     return PinholeCamera(config)
 
 
-def _draw_looks(
+def draw_looks(
     count: int, presets: list[str], rng: np.random.Generator, sceneries: int, lens=None
 ) -> list[Look]:
     """The looks' renderer settings. The sensor's noise and blur are drawn around the camera

@@ -1,0 +1,125 @@
+"""The motion detector's parts: proposals on known frames, patches aligned by the attitude,
+the network's files and its ONNX export, the labels of the training patches."""
+
+import numpy as np
+import pytest
+
+from skydodge.perception import PerceptionError
+from skydodge.perception.motion.data import level_mask
+from skydodge.perception.motion.network import Verifier, build, export_onnx, is_motion_weights, save
+from skydodge.perception.motion.patches import FRAMES, PATCH, History, normalise
+from skydodge.perception.motion.proposals import ProposalConfig, propose, pyramid
+from skydodge.perception.stabilise import camera_to_world, rotation_homography
+from skydodge.sim.camera import CameraConfig
+
+CAMERA = CameraConfig(width=640, height=512, hfov_deg=67.8)
+
+
+def noisy_sky(seed: int = 0, shape=(512, 640)) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    return np.clip(180 + rng.normal(0, 2, shape), 0, 255).astype(np.uint8)
+
+
+def test_a_small_bright_and_a_small_dark_target_on_a_noisy_sky_are_the_strongest_proposals():
+    frame = noisy_sky()
+    frame[100:102, 200:202] = 230  # 2 × 2 px, 50 grey levels brighter
+    frame[400, 500] = 120  # 1 px, 60 darker
+    config = ProposalConfig()
+    found = propose(pyramid(frame, config.levels), config)
+    level0 = found.level == 0
+    top = {(int(x), int(y)) for x, y in zip(found.x[level0][:2], found.y[level0][:2], strict=True)}
+    assert (500, 400) in top
+    assert any(200 <= x <= 201 and 100 <= y <= 101 for x, y in top)
+
+
+def test_a_target_larger_than_the_element_is_proposed_at_a_coarser_level():
+    frame = noisy_sky()
+    frame[200:216, 300:316] = 90  # 16 px across: no contrast at level 0 inside it
+    config = ProposalConfig()
+    found = propose(pyramid(frame, config.levels), config)
+    coarse = found.level == 2
+    assert coarse.any()
+    x, y = found.x[coarse][0] * 4 + 1.5, found.y[coarse][0] * 4 + 1.5  # full-resolution pixels
+    assert 300 <= x <= 316 and 200 <= y <= 216
+
+
+def test_the_previous_patch_is_aligned_on_the_current_one_for_a_far_point():
+    """A star (a point at infinity) seen before and after a turn: the earlier patch, warped by
+    the attitude's homography, shows it where the current patch does."""
+    before, after = (
+        camera_to_world(CAMERA, 0.05, 0.02, 0.30),
+        camera_to_world(CAMERA, 0.09, 0.0, 0.33),
+    )
+    star_before = np.array([250.0, 230.0, 1.0])
+    star_after = rotation_homography(CAMERA, before, after) @ star_before
+    star_after = star_after[:2] / star_after[2]
+    frames = []
+    for x, y in (star_before[:2], star_after):
+        frame = noisy_sky(1).astype(float)
+        frame[round(y), round(x)] = 255
+        frames.append(frame.astype(np.uint8))
+    history = History(CAMERA)
+    config = ProposalConfig()
+    history.stacks(
+        pyramid(frames[0], config.levels),
+        before,
+        propose(pyramid(frames[0], config.levels), config),
+        config.levels,
+    )
+    levels = pyramid(frames[1], config.levels)
+    found = propose(levels, config)
+    stacks = history.stacks(levels, after, found, config.levels)
+    k = int(np.flatnonzero(found.level == 0)[0])
+    now = np.unravel_index(np.argmax(stacks[k, 0]), (PATCH, PATCH))
+    earlier = np.unravel_index(np.argmax(stacks[k, 1]), (PATCH, PATCH))
+    assert np.hypot(now[0] - earlier[0], now[1] - earlier[1]) <= 1.0
+    assert stacks[k, 1].max() > 200  # the star itself (spread by the bilinear warp), not noise
+    assert np.array_equal(stacks[k, 2], stacks[k, 1])  # no second earlier frame: repeated
+
+
+def test_normalised_patches_read_the_same_on_a_bright_and_a_dark_sky():
+    stack = np.full((1, FRAMES, PATCH, PATCH), 100, np.uint8)
+    stack[0, :, 16, 16] = 140
+    bright = stack.copy()
+    bright[...] += 80
+    assert np.allclose(normalise(stack), normalise(bright))
+
+
+@pytest.fixture(scope="module")
+def weights(tmp_path_factory):
+    import torch
+
+    torch.manual_seed(0)
+    path = tmp_path_factory.mktemp("motion") / "motion.pt"
+    save(path, build())
+    return path
+
+
+def test_the_onnx_export_answers_what_pytorch_answers(weights, tmp_path):
+    stacks = normalise(
+        np.random.default_rng(0).integers(0, 255, (5, FRAMES, PATCH, PATCH)).astype(np.uint8)
+    )
+    onnx_path = export_onnx(weights, tmp_path / "motion.onnx")
+    assert is_motion_weights(weights) and is_motion_weights(onnx_path)
+    np.testing.assert_allclose(
+        Verifier(onnx_path)(stacks), Verifier(weights, backend="torch")(stacks), atol=1e-5
+    )
+
+
+def test_a_damaged_weights_file_is_refused_by_name(tmp_path):
+    bad = tmp_path / "motion.pt"
+    bad.write_bytes(b"not a checkpoint")
+    with pytest.raises(PerceptionError, match=r"motion\.pt"):
+        is_motion_weights(bad)
+
+
+def test_the_label_mask_of_a_coarse_level_is_the_binned_coverage():
+    class Truth:
+        coverage = np.zeros((64, 64), np.float32)
+        mask = None
+
+    Truth.coverage[8:16, 8:16] = 1.0  # an 8 × 8 target: 2 × 2 pixels at level 2
+    Truth.coverage[40, 40] = 0.9  # a 1-px speck: a sixteenth of a level-2 pixel, not there
+    mask = level_mask(Truth, 2)
+    assert mask.shape == (16, 16)
+    assert mask.sum() == 4 and mask[2:4, 2:4].all()
