@@ -123,3 +123,40 @@ def test_the_label_mask_of_a_coarse_level_is_the_binned_coverage():
     mask = level_mask(Truth, 2)
     assert mask.shape == (16, 16)
     assert mask.sum() == 4 and mask[2:4, 2:4].all()
+
+
+def test_the_vision_agent_sees_the_daa_cameras_with_the_motion_detector_and_paper_with_the_cnn():
+    from skydodge.envs.avoid import EnvConfig
+    from skydodge.perception.motion.detector import MotionDetector
+    from skydodge.pipeline import AgentSpec, make_agent
+
+    daa = make_agent(AgentSpec(name="vision"), EnvConfig(camera_preset="daa-half"))
+    paper = make_agent(AgentSpec(name="vision"), EnvConfig())
+    assert isinstance(daa.observer.detector, MotionDetector)
+    assert not isinstance(paper.observer.detector, MotionDetector)
+
+
+def test_the_shipped_detector_finds_a_rendered_aircraft_with_its_size_and_centre():
+    """Rendered windows of a seed no training used: every target of 10 px or more is found
+    within 3 px of its true centre, its size within a factor of 2.5 (the masks of targets over
+    100 px come out about half their size: models/detector_motion.md)."""
+    from skydodge.perception.motion.data import windows
+    from skydodge.perception.motion.detector import MotionDetector
+    from skydodge.shipped import shipped
+    from skydodge.sim.camera import camera_preset
+
+    checked = 0
+    for window in windows(4242, 12, cameras=("daa-half",), looks=2, sceneries=2):
+        truth = window.truths[-1]
+        if window.kind is None or truth.pixels < 10 or not truth.visible:
+            continue
+        detector = MotionDetector(
+            CameraConfig(**camera_preset("daa-half").camera()), shipped("detector_motion.onnx")
+        )
+        for frame, rotation in zip(window.frames, window.rotations, strict=True):
+            found = detector.detect_rotated([frame], [rotation])[0]
+        best = min(found, key=lambda c: np.hypot(*(np.array([c.u, c.v]) - truth.centre_uv)))
+        assert np.hypot(*(np.array([best.u, best.v]) - truth.centre_uv)) <= 3.0
+        assert 0.4 <= best.size / truth.pixels <= 2.5
+        checked += 1
+    assert checked >= 3

@@ -72,6 +72,7 @@ from skydodge.perception.tracker import TrackerConfig
 from skydodge.shipped import POLICY, shipped
 
 VISIBLE = STATE_FEATURES.index("visible")
+MOTION_DETECTOR = "detector_motion.onnx"  # the daa cameras' default detector (perception/motion/)
 AgentName = Literal["vision", "oracle", "sb3", "policy", "geometric", "pilot", "none"]
 AGENTS: tuple[str, ...] = get_args(AgentName)
 
@@ -360,14 +361,27 @@ def make_agent(
     return StateAgent(EngagedPolicy(policy, rate) if spec.name == "oracle" else policy)
 
 
+def default_detector(env: EnvConfig) -> Path:
+    """The shipped detector the vision agent sees ``env``'s camera with: the motion detector
+    (``models/detector_motion.onnx``, ``perception/motion/``) on the detect-and-avoid cameras
+    it was made for, the single-frame CNN on the ``paper`` camera, where every shipped result
+    was measured with it."""
+    from skydodge.perception.saliency import default_weights
+
+    if env.camera_preset.startswith("daa"):
+        return shipped(MOTION_DETECTOR)
+    return default_weights("cnn")
+
+
 def make_detector(
     weights: str | None, env: EnvConfig, threads: int = 0
 ) -> SaliencyMethod | MotionDetector:
     """The vision agent's detector for the camera of ``env``: the weights file's (a motion
-    detector's or a saliency CNN's, told apart by their contents), or by default the shipped
-    single-frame CNN."""
+    detector's or a saliency CNN's, told apart by their contents), by default
+    :func:`default_detector`'s."""
     from skydodge.perception.motion.network import is_motion_weights
 
-    if weights is not None and is_motion_weights(Path(weights)):
-        return MotionDetector(env.camera, Path(weights), threads=threads)
-    return make_method("cnn", weights, threads=threads)
+    path = Path(weights) if weights is not None else default_detector(env)
+    if is_motion_weights(path):
+        return MotionDetector(env.camera, path, threads=threads)
+    return make_method("cnn", path, threads=threads)

@@ -13,6 +13,13 @@ unless named otherwise:
   where a frame exceeds the detector's ``max_pixels`` (``daa``); ``cnn_<preset>_vs_paper`` is
   its ratio to ``paper``'s, their timed windows taken in turn; ``fps_cnn_daa_untiled`` is
   ``daa`` in one run of the network (what tiling costs);
+* ``fps_pipeline_<preset>`` — for each ``daa`` preset, the default detector of that camera
+  (the motion detector, ``perception/motion/``) and the tracker together, frames/s on
+  consecutive frames of one encounter (each frame seen with the two before it, as in flight);
+  ``pipeline_<preset>_vs_single_frame_cnn`` its ratio to ``fps_cnn_<preset>`` (the
+  single-frame CNN on the same frames, without a tracker), their windows taken in turn. With
+  one such preset asked for (``--camera``), ``fps_pipeline`` and ``fps_single_frame_cnn``
+  name its two figures;
 * ``threads`` — the CPU threads each method may use (all of the machine's, as deployed).
 
 Every method sees the same frames, so a slow path in one cannot hide behind easier input.
@@ -28,6 +35,7 @@ from pathlib import Path
 import numpy as np
 from rich.progress import track
 
+from skydodge.bench.sim import in_turn
 from skydodge.perception.saliency import CLASSICAL, SaliencyMethod, default_weights, make_method
 
 
@@ -75,7 +83,7 @@ def untrained_u2netp(folder: Path) -> Path:
 
 def camera_figures(seconds: float, cameras: list[str]) -> dict[str, float]:
     """The CNN's frames/s on each camera preset's whole frames (module docstring)."""
-    from skydodge.bench.sim import encounter_scenes, in_turn, interleaved_rates
+    from skydodge.bench.sim import encounter_scenes, interleaved_rates
     from skydodge.envs.avoid import EnvConfig
     from skydodge.sim.camera import PinholeCamera
     from skydodge.sim.render import Renderer
@@ -93,12 +101,58 @@ def camera_figures(seconds: float, cameras: list[str]) -> dict[str, float]:
 
         untiled = LearnedSaliency("cnn", default_weights("cnn"), "onnx", max_pixels=1 << 62)
         works["daa_untiled"] = in_turn(untiled.predict, by_camera["daa"])
+    daa = [name for name in cameras if name.startswith("daa")]
+    for name in daa:
+        works[f"pipeline_{name}"] = _pipeline_work(name)
     rates = interleaved_rates(works, seconds)
-    figures = {f"fps_cnn_{name.replace('-', '_')}": fps for name, fps in rates.items()}
+    figures = {
+        f"fps_cnn_{name.replace('-', '_')}": fps
+        for name, fps in rates.items()
+        if not name.startswith("pipeline_")
+    }
     for name in cameras:
         if name != "paper":
             figures[f"cnn_{name.replace('-', '_')}_vs_paper"] = rates[name] / rates["paper"]
+    for name in daa:
+        key = name.replace("-", "_")
+        figures[f"fps_pipeline_{key}"] = rates[f"pipeline_{name}"]
+        figures[f"pipeline_{key}_vs_single_frame_cnn"] = rates[f"pipeline_{name}"] / rates[name]
+    if len(daa) == 1:
+        figures["fps_pipeline"] = figures[f"fps_pipeline_{daa[0].replace('-', '_')}"]
+        figures["fps_single_frame_cnn"] = figures[f"fps_cnn_{daa[0].replace('-', '_')}"]
     return figures
+
+
+def _pipeline_work(camera: str, frames_count: int = 12):
+    """A work for :func:`interleaved_rates`: the vision agent's observer (the default detector
+    of ``camera`` and the tracker) on the next of ``frames_count`` consecutive frames of one
+    encounter, with their attitudes."""
+    from skydodge.envs.avoid import EnvConfig
+    from skydodge.geometry import wrap_angle
+    from skydodge.pipeline import AgentSpec, make_agent
+    from skydodge.sim.camera import PinholeCamera
+    from skydodge.sim.encounters import generate_suite
+    from skydodge.sim.render import Renderer
+    from skydodge.sim.world import EncounterWorld
+
+    config = EnvConfig(camera_preset=camera)
+    world = EncounterWorld(PinholeCamera(config.camera))
+    world.reset(generate_suite("bench", 1, seed=0).encounters)
+    renderer = Renderer(PinholeCamera(config.camera), config.render, seed=0)
+    for _ in range(int(10 / world.dt)):  # 10 s in: the intruder in view
+        world.step(world.mission_heading, np.zeros(1))
+    sequence = []
+    for _ in range(frames_count):
+        own = world.ownship.state
+        attitude = np.column_stack(
+            [own.roll, own.pitch, wrap_angle(own.yaw - world.mission_heading)]
+        )
+        sequence.append((renderer.render(world.scenes()[0])[0][None], attitude))
+        world.step(world.mission_heading + 0.2, np.full(1, 0.3))  # turning: the view rotates
+    observer = make_agent(AgentSpec(name="vision"), config).observer
+    observer.reset([0])
+    active = np.ones(1, bool)
+    return in_turn(lambda item: observer.observe(item[0], item[1], active), sequence)
 
 
 def run_detector_benchmark(

@@ -247,10 +247,10 @@ def _sensing(run: RunConfig) -> dict:
     tracker's settings, so that a run resumed after any of them changed is refused. (The
     tracker is fingerprinted here, not with the rest of the run, because only the vision
     agent has one.)"""
-    from skydodge.perception.saliency import default_weights
     from skydodge.perception.saliency.size import calibration_path
+    from skydodge.pipeline import default_detector
 
-    weights = Path(run.agent.detector) if run.agent.detector else default_weights("cnn")
+    weights = Path(run.agent.detector) if run.agent.detector else default_detector(run.env)
     calibration = calibration_path(weights)
     return {
         "detector_sha256": file_sha256(weights),

@@ -7,7 +7,11 @@ proposal the target it shows:
 * its *score*, the highest probability in the patch's central window (``centre_px`` either
   side: the proposal sits on what it proposes, and a target at the patch's edge is another
   proposal's);
-* its *mask*, the pixels of probability ≥ ½ connected to that peak: the obstacle state's
+* the training weighed the target's pixels 20 times (``train.py``), which inflates the
+  probabilities at a target's edge, so the mask is cut at :data:`MASK_LEVEL`, 0.9, where the
+  masks' sizes on the training patches come out nearest the truth (median ratio 0.9–1.5 for
+  targets of 4 px or more, 3 for those of 1–4 px; at ½: 1.7–13; ``models/detector_motion.md``);
+* its *mask*, the pixels at ``mask_level`` or more connected to that peak: the obstacle state's
   ``O`` is their count times ``4^L`` at level ``L``, its centre their probability-weighted
   centroid, taken back to full-resolution pixels;
 * whether the mask touches the image's margin (a cut measurement, ``obstacle.py``).
@@ -42,6 +46,8 @@ from skydodge.perception.obstacle import Candidate
 from skydodge.perception.stabilise import camera_to_world
 from skydodge.sim.camera import CameraConfig
 
+MASK_LEVEL = 0.9  # a pixel's probability to be in the target's mask (module docstring)
+
 
 class MotionConfig(StrictModel):
     """The motion detector's settings (module docstring)."""
@@ -49,6 +55,9 @@ class MotionConfig(StrictModel):
     proposals: ProposalConfig = Field(default_factory=ProposalConfig)
     threshold: float = Field(0.5, gt=0.0, lt=1.0, description="score of a reported candidate")
     centre_px: int = Field(4, ge=0, le=PATCH // 2 - 1, description="score window half-side")
+    mask_level: float = Field(
+        MASK_LEVEL, gt=0.0, lt=1.0, description="probability of a mask pixel (module docstring)"
+    )
 
 
 class MotionDetector:
@@ -155,7 +164,14 @@ class MotionDetector:
             if scores[k] < self.config.threshold:
                 break
             candidate, radius = _target(
-                probabilities[k], found, int(k), c, float(scores[k]), width, height
+                probabilities[k],
+                found,
+                int(k),
+                c,
+                float(scores[k]),
+                width,
+                height,
+                self.config.mask_level,
             )
             if any(np.hypot(candidate.u - kept.u, candidate.v - kept.v) < r for kept, r in results):
                 continue
@@ -171,6 +187,7 @@ def _target(
     score: float,
     width: int,
     height: int,
+    mask_level: float,
 ) -> tuple[Candidate, float]:
     """The candidate one proposal's probabilities show, and the radius (full-resolution px)
     within which it suppresses others."""
@@ -180,7 +197,9 @@ def _target(
     ]
     peak_row, peak_col = np.unravel_index(int(np.argmax(window)), window.shape)
     peak = (peak_row + half - centre_px, peak_col + half - centre_px)
-    _, labels = cv2.connectedComponents((probability >= 0.5).astype(np.uint8), connectivity=8)
+    _, labels = cv2.connectedComponents(
+        (probability >= mask_level).astype(np.uint8), connectivity=8
+    )
     inside = labels == labels[peak] if labels[peak] > 0 else np.zeros_like(labels, bool)
     inside[peak] = True
     rows, cols = np.nonzero(inside)

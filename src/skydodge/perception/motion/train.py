@@ -33,6 +33,8 @@ from skydodge.perception.motion.data import load_patches
 from skydodge.perception.motion.network import build, save
 from skydodge.perception.motion.patches import PATCH, normalise
 
+PIXEL_WEIGHT = 20.0  # a target pixel weighs this many background pixels (module docstring)
+
 
 class TrainConfig(StrictModel):
     """How the network is fitted (module docstring)."""
@@ -40,7 +42,7 @@ class TrainConfig(StrictModel):
     epochs: int = Field(8, ge=1)
     batch: int = Field(256, ge=8)
     lr: float = Field(3e-3, gt=0)
-    pixel_weight: float = Field(20.0, gt=0)
+    pixel_weight: float = Field(PIXEL_WEIGHT, gt=0)
     score_weight: float = Field(1.0, ge=0)
     centre_px: int = Field(4, ge=0, le=PATCH // 2 - 1)
     seed: int = Field(0, ge=0)
@@ -116,7 +118,7 @@ def train(
             loss.backward()
             optimiser.step()
             schedule.step()
-            total += float(loss) * len(batch)
+            total += float(loss.detach()) * len(batch)
         figures = {
             "epoch": epoch + 1,
             "train_loss": total / len(order),
