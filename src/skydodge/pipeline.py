@@ -51,13 +51,14 @@ from __future__ import annotations
 
 import sys
 import time
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal, Protocol, get_args
 
 import numpy as np
-from pydantic import model_validator
+from pydantic import Field, model_validator
 
 from skydodge.config import StrictModel
 from skydodge.control.baselines import Unequipped, geometric_rule, load_policy
@@ -233,6 +234,17 @@ class VisionAgent:
         return self.observer.timings() | self.policy.timings()
 
 
+class ImuConfig(StrictModel):
+    """The attitude the vision agent's detector stabilises its frames with: the true one, as
+    it was ``latency_frames`` frames before, plus a normal error of ``noise_mrad`` on each of
+    roll, pitch and heading, drawn per frame from the encounter's seed. The defaults are a
+    perfect IMU; a real one's error can then be flown and its cost measured. (The policy's
+    bank and heading features are coarse enough that this error never matters to them.)"""
+
+    noise_mrad: float = Field(0.0, ge=0.0, le=100.0, description="σ per axis, mrad")
+    latency_frames: int = Field(0, ge=0, le=20, description="frames the attitude lags")
+
+
 class CameraObserver:
     """The vision agent's :class:`Observer`: a detector, then the Kalman tracker
     (``perception/tracked.py``) turning its candidates and the attitude into the observation,
@@ -244,10 +256,16 @@ class CameraObserver:
     the tracker sees candidates, and the time to find them counts as the detector's."""
 
     def __init__(
-        self, detector: SaliencyMethod | MotionDetector, env: EnvConfig, tracker: TrackerConfig
+        self,
+        detector: SaliencyMethod | MotionDetector,
+        env: EnvConfig,
+        tracker: TrackerConfig,
+        imu: ImuConfig | None = None,
     ) -> None:
         self.detector = detector
-        self.env, self.tracker = env, tracker
+        self.env, self.tracker, self.imu = env, tracker, imu or ImuConfig()
+        self._attitudes: deque[np.ndarray] = deque(maxlen=self.imu.latency_frames + 1)
+        self._imu_noise: list[np.random.Generator] = []
         self.tracked: TrackedObserver | None = None  # the tracks, after reset
         self._maps: list[np.ndarray | None] = []  # the last saliency maps (None: skipped)
         self._seconds = {"detector": 0.0, "tracker": 0.0}
@@ -261,13 +279,24 @@ class CameraObserver:
         )
         if isinstance(self.detector, MotionDetector):
             self.detector.reset(len(seeds))
+        self._attitudes.clear()
+        self._imu_noise = [np.random.default_rng([seed, 0x1A7]) for seed in seeds]
         self._seconds = {"detector": 0.0, "tracker": 0.0}
+
+    def _told(self, attitude: np.ndarray) -> np.ndarray:
+        """The attitude the IMU tells the detector now (:class:`ImuConfig`)."""
+        self._attitudes.append(np.array(attitude, float))
+        told = self._attitudes[0].copy()  # the oldest kept: latency_frames ago, once filled
+        if self.imu.noise_mrad > 0:
+            sigma = 1e-3 * self.imu.noise_mrad
+            told += np.array([rng.normal(0.0, sigma, 3) for rng in self._imu_noise])
+        return told
 
     def observe(self, frames: np.ndarray, attitude: np.ndarray, active: np.ndarray) -> np.ndarray:
         start = time.perf_counter()
         shown = [frame if on else None for frame, on in zip(frames, active, strict=True)]
         if isinstance(self.detector, MotionDetector):
-            found = self.detector.detect(shown, attitude)
+            found = self.detector.detect(shown, self._told(attitude))
         else:
             rows = np.flatnonzero(active)
             self._maps = [None] * len(frames)
@@ -338,9 +367,11 @@ def make_agent(
     env: EnvConfig,
     tracker: TrackerConfig | None = None,
     threads: int = 0,
+    imu: ImuConfig | None = None,
 ) -> Agent:
     """Build the agent ``spec`` names (module docstring) for encounters flown in ``env``; the
-    vision agent tracks with ``tracker``'s settings (default: ``TrackerConfig()``).
+    vision agent tracks with ``tracker``'s settings (default: ``TrackerConfig()``) and its
+    detector stabilises with ``imu``'s attitude (default: perfect).
     ``threads`` > 0 caps the threads of its networks (the detector's ONNX Runtime session,
     PyTorch for an SB3 policy), for a worker that shares the machine with others."""
     rate = env.frame_rate_hz
@@ -355,7 +386,7 @@ def make_agent(
         sys.modules["torch"].set_num_threads(threads)
     if spec.name == "vision":
         observer = CameraObserver(
-            make_detector(spec.detector, env, threads), env, tracker or TrackerConfig()
+            make_detector(spec.detector, env, threads), env, tracker or TrackerConfig(), imu
         )
         return VisionAgent(observer, policy, rate)
     return StateAgent(EngagedPolicy(policy, rate) if spec.name == "oracle" else policy)

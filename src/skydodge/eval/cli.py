@@ -61,8 +61,17 @@ def eval_command(
     ] = None,
     detector: Annotated[
         str | None,
-        typer.Option(help="Detector weights for vision (.pt or .onnx; default: the shipped CNN)."),
+        typer.Option(
+            help="Detector weights for vision (.pt or .onnx, a motion detector's or a CNN's); "
+            "default: the shipped motion detector on the daa cameras, the CNN on paper."
+        ),
     ] = None,
+    imu_noise_mrad: Annotated[
+        float, typer.Option(min=0.0, max=100.0, help="Vision: σ of the attitude's error, mrad.")
+    ] = 0.0,
+    imu_latency_frames: Annotated[
+        int, typer.Option(min=0, max=20, help="Vision: frames the attitude lags the frame.")
+    ] = 0,
     backend: Annotated[BackendChoice, typer.Option(help="Where the encounters fly.")] = (
         BackendChoice.LOCAL
     ),
@@ -111,6 +120,7 @@ def eval_command(
             "agent": {"name": agent.value, "policy": policy, "detector": detector},
             "env": load_env_config(config, camera and camera.value),
             "tracker": load_toml(TrackerConfig, tracker) if tracker else TrackerConfig(),
+            "imu": {"noise_mrad": imu_noise_mrad, "latency_frames": imu_latency_frames},
             "chunk": chunk,
         },
         "command-line options",

@@ -61,7 +61,7 @@ from skydodge.eval import EvalError
 from skydodge.eval.metrics import EncounterResult, summarise
 from skydodge.parallel import spawn_pool, threads_per_worker
 from skydodge.perception.tracker import TrackerConfig
-from skydodge.pipeline import Agent, AgentSpec, make_agent
+from skydodge.pipeline import Agent, AgentSpec, ImuConfig, make_agent
 from skydodge.rollout import fly
 from skydodge.shipped import display_path
 from skydodge.sim.camera import PinholeCamera
@@ -86,6 +86,9 @@ class RunConfig(StrictModel):
     env: EnvConfig = Field(default_factory=EnvConfig)
     tracker: TrackerConfig = Field(
         default_factory=TrackerConfig, description="the vision agent's tracker settings"
+    )
+    imu: ImuConfig = Field(
+        default_factory=ImuConfig, description="the attitude the vision agent's detector is told"
     )
     chunk: int = Field(100, ge=1, description="encounters flown together in one batch")
 
@@ -162,7 +165,7 @@ def agent_and_renderer(run: RunConfig, threads: int = 0) -> tuple[Agent, object]
     ``threads`` > 0 caps the agent's network threads (:func:`make_agent`)."""
     key = run.model_dump_json()
     if key not in _built:
-        agent, renderer = make_agent(run.agent, run.env, run.tracker, threads), None
+        agent, renderer = make_agent(run.agent, run.env, run.tracker, threads, run.imu), None
         if agent.needs_frames:
             from skydodge.sim.render import Renderer
 
@@ -228,7 +231,7 @@ def fingerprint(suite: EncounterSuite, run: RunConfig, chunk: object = None) -> 
     """SHA-256 of everything that decides the results, the policy file's bytes included; with
     ``chunk``, as a run of that chunk size would have it (how a resumed file is recognised)."""
     policy = run.agent.policy_path
-    flown = run.model_dump(mode="json", exclude={"tracker"})  # with the sensing, below
+    flown = run.model_dump(mode="json", exclude={"tracker", "imu"})  # with the sensing, below
     content = {
         "format": FORMAT,
         "suite": suite.model_dump(mode="json"),
@@ -252,11 +255,14 @@ def _sensing(run: RunConfig) -> dict:
 
     weights = Path(run.agent.detector) if run.agent.detector else default_detector(run.env)
     calibration = calibration_path(weights)
-    return {
+    sensing = {
         "detector_sha256": file_sha256(weights),
         "size_calibration_sha256": file_sha256(calibration) if calibration.exists() else None,
         "tracker": run.tracker.model_dump(mode="json"),
     }
+    if run.imu != ImuConfig():  # a perfect IMU leaves the fingerprints of earlier runs as they were
+        sensing["imu"] = run.imu.model_dump(mode="json")
+    return sensing
 
 
 def read_results(
