@@ -28,7 +28,7 @@ from skydodge.companion.mavlink import (
     VehicleClock,
     VehicleLink,
 )
-from skydodge.companion.registration import ImageRegistration
+from skydodge.perception.registration import ImageRegistration
 from skydodge.companion.sitl import Cut, MjpegServer, SimulatedVehicle
 from skydodge.companion.video import VideoFrame, VideoSource
 from skydodge.envs.avoid import EnvConfig, action_references

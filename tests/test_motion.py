@@ -160,3 +160,37 @@ def test_the_shipped_detector_finds_a_rendered_aircraft_with_its_size_and_centre
         assert 0.4 <= best.size / truth.pixels <= 2.5
         checked += 1
     assert checked >= 3
+
+
+def test_predict_on_a_folder_of_frames_without_attitude_lists_and_draws_the_detections(tmp_path):
+    """Footage the user brings: PNG frames, no attitude (image registration stabilises)."""
+    import json
+
+    from skydodge.perception.motion.data import windows
+    from skydodge.perception.motion.predict import predict_video
+    from skydodge.perception.saliency.data import write_png
+    from skydodge.shipped import shipped
+
+    window = next(
+        w
+        for w in windows(4242, 12, cameras=("daa-half",), looks=2, sceneries=2)
+        if w.kind is not None and w.truths[-1].pixels >= 10
+    )
+    for index, frame in enumerate(window.frames):
+        write_png(tmp_path / f"frame{index:03d}.png", frame)
+    out = tmp_path / "out" / "detections.mp4"
+    summary = predict_video(shipped("detector_motion.onnx"), tmp_path, out, hfov_deg=67.8)
+    assert summary["frames"] == 3 and summary["stabilised_by"] == "image registration"
+    assert out.is_file()
+    last = json.loads(out.with_suffix(".jsonl").read_text().splitlines()[-1])
+    centres = np.array([[d["u"], d["v"]] for d in last["detections"]])
+    assert np.hypot(*(centres - window.truths[-1].centre_uv).T).min() <= 3.0
+
+
+def test_an_attitude_file_without_its_columns_is_refused_by_name(tmp_path):
+    from skydodge.perception.motion.predict import read_attitudes
+
+    bad = tmp_path / "imu.csv"
+    bad.write_text("yaw,pitch\n0.1,0.2\n")
+    with pytest.raises(PerceptionError, match=r"imu\.csv needs the columns roll, pitch, heading"):
+        read_attitudes(bad)

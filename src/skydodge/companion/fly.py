@@ -34,7 +34,7 @@ import numpy as np
 from skydodge.companion.guard import Guard, GuardConfig
 from skydodge.companion.mavlink import AUTO, GUIDED, AutopilotLink, Telemetry, mode_name
 from skydodge.companion.record import Recorder
-from skydodge.companion.registration import ImageRegistration
+from skydodge.perception.registration import ImageRegistration
 from skydodge.companion.video import VideoFrame, VideoSource
 from skydodge.envs.avoid import EnvConfig, action_references
 from skydodge.errors import SkydodgeError

@@ -126,3 +126,34 @@ def _map_candidates(method):
         return [] if isinstance(found, str) else found
 
     return run
+
+
+@motion_app.command("predict")
+def motion_predict(
+    source: Annotated[Path, typer.Option(help="A video file or a folder of frames.")],
+    out: Annotated[Path, typer.Option(help="Video of the detections to write (.mp4, .gif).")],
+    hfov_deg: Annotated[
+        float, typer.Option(min=1.0, max=170.0, help="The camera's horizontal field of view.")
+    ],
+    attitude: Annotated[
+        Path | None,
+        typer.Option(help="CSV of roll, pitch, heading (rad) a frame; none: image registration."),
+    ] = None,
+    weights: Annotated[
+        Path | None, typer.Option(help="Motion detector weights; default: the shipped ones.")
+    ] = None,
+    fps: Annotated[float, typer.Option(min=0.1, help="Frame rate of the written video.")] = 10.0,
+    threshold: Annotated[float, typer.Option(min=0.01, max=0.99)] = 0.5,
+) -> None:
+    """Run the motion detector on your own footage: detections drawn and listed (OUT.jsonl)."""
+    from skydodge.perception.motion.predict import predict_video
+    from skydodge.pipeline import MOTION_DETECTOR
+    from skydodge.shipped import shipped
+
+    summary = predict_video(
+        weights or shipped(MOTION_DETECTOR), source, out, hfov_deg, attitude, fps, threshold
+    )
+    console.print(
+        f"{summary['detections']} detections in {summary['frames']} frames (stabilised by "
+        f"{summary['stabilised_by']}): {summary['video']}, {summary['detections_file']}"
+    )
