@@ -53,7 +53,7 @@ class MotionConfig(StrictModel):
     """The motion detector's settings (module docstring)."""
 
     proposals: ProposalConfig = Field(default_factory=ProposalConfig)
-    threshold: float = Field(0.5, gt=0.0, lt=1.0, description="score of a reported candidate")
+    threshold: float = Field(0.9, gt=0.0, lt=1.0, description="score of a reported candidate")
     centre_px: int = Field(4, ge=0, le=PATCH // 2 - 1, description="score window half-side")
     mask_level: float = Field(
         MASK_LEVEL, gt=0.0, lt=1.0, description="probability of a mask pixel (module docstring)"
