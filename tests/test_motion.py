@@ -194,3 +194,28 @@ def test_an_attitude_file_without_its_columns_is_refused_by_name(tmp_path):
     bad.write_text("yaw,pitch\n0.1,0.2\n")
     with pytest.raises(PerceptionError, match=r"imu\.csv needs the columns roll, pitch, heading"):
         read_attitudes(bad)
+
+
+def test_a_target_is_found_by_a_candidate_inside_its_grown_box_and_the_rest_are_false_alarms():
+    from skydodge.perception.motion.evaluate import Scored
+    from skydodge.perception.obstacle import Candidate
+
+    class Truth:
+        bbox = (100, 50, 104, 53)  # x0, y0, x1, y1 (pixel edges)
+        visible, pixels, above_horizon = True, 8, True
+
+    def at(x, y, score):  # a candidate at pixel-edge coordinates (x, y) of a 200 × 100 frame
+        return Candidate(u=x - 100, v=y - 50, pixels=4, peak=score, mean=score)
+
+    scored = Scored()
+    scored.add([at(106.5, 52, 0.7), at(20, 20, 0.9)], Truth, "bird", 1, (100, 200))  # found
+    scored.add([at(109, 52, 0.95)], Truth, "bird", 1, (100, 200))  # 5 px beyond: a miss
+    scored.add([at(50, 50, 0.3)], Truth, None, 1, (100, 200))  # no intruder: a false alarm
+    assert scored.frames == 3 and scored.target_best == [0.7, -1.0]
+    assert sorted(scored.false_scores) == [0.3, 0.9, 0.95]
+    at_budget = scored.figures(scored.threshold_at(1 / 3))  # one false alarm in three frames
+    assert at_budget["false_alarms_per_frame"] == pytest.approx(1 / 3)
+    assert at_budget["pd"]["rate"] == 0.0  # the 0.7 target is below the 0.9 alarm kept out
+    low = scored.figures(0.5)
+    assert low["pd"]["rate"] == 0.5 and low["by_class"]["bird"]["n"] == 2
+    assert low["pd"]["ci95"][0] < 0.5 < low["pd"]["ci95"][1]
