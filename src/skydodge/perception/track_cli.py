@@ -29,7 +29,11 @@ track_app = typer.Typer(no_args_is_help=True, help="Obstacle tracking: videos an
 console = Console()
 
 MethodOption = Annotated[
-    str, typer.Option(help="Detector name, or truth-noise (ground truth + noise).")
+    str,
+    typer.Option(
+        help="Detector name (cnn, u2netp, a classical one, or motion: the daa cameras' "
+        "motion detector), or truth-noise (ground truth + noise)."
+    ),
 ]
 WeightsOption = Annotated[Path | None, typer.Option(help="Weights of a learned detector.")]
 ConfigOption = Annotated[Path | None, typer.Option("--config", help="TOML [EnvConfig].")]

@@ -345,6 +345,9 @@ class TrackingEvaluation:
         } | ({"by_kind": by_kind} if by_kind else {})
 
 
+MOTION = "motion"  # the motion detector of the daa cameras (perception/motion/), by name
+
+
 @dataclass(frozen=True)
 class SourceSpec:
     """A saliency source by name: a detector of :func:`make_method` (``weights``: its file, None
@@ -357,8 +360,8 @@ class SourceSpec:
     threads: int = 0
 
     def __post_init__(self) -> None:
-        if self.method not in (*METHODS, TRUTH_NOISE):
-            names = ", ".join((*METHODS, TRUTH_NOISE))
+        if self.method not in (*METHODS, MOTION, TRUTH_NOISE):
+            names = ", ".join((*METHODS, MOTION, TRUTH_NOISE))
             raise PerceptionError(f"unknown method {self.method!r}; choose one of {names}")
 
 
@@ -373,7 +376,14 @@ class EncounterDetector:
         self.source, self.config, self.tracker, self.seed = source, config, tracker, seed
         self.detector = None
         self.size_calibration = None  # what the detector's blob sizes mean (``saliency/size.py``)
-        if source.method != TRUTH_NOISE:
+        if source.method == MOTION:  # frames and attitudes → candidates (perception/motion/)
+            from skydodge.perception.motion.detector import MotionDetector
+            from skydodge.pipeline import MOTION_DETECTOR
+            from skydodge.shipped import shipped
+
+            weights = source.weights or shipped(MOTION_DETECTOR)
+            self.motion = MotionDetector(config.camera, weights, threads=source.threads)
+        elif source.method != TRUTH_NOISE:
             self.detector = make_method(source.method, source.weights, threads=source.threads)
             self.size_calibration = self.detector.size_calibration
 
@@ -396,12 +406,20 @@ class EncounterDetector:
         observer = TrackedObserver.for_env(
             self.config, self.tracker, size_calibration=self.size_calibration
         )
-        source = self.saliency_source(index)
         detections: list[Detection] = []
+        if self.source.method == MOTION:
+            self.motion.reset(1)
 
-        def detect(frame: Frame) -> None:
-            found = observer.candidates(source(frame.image, frame.truth))
-            detections.append((frame_truth(frame), found))
+            def detect(frame: Frame) -> None:
+                found = self.motion.detect([frame.image], frame.attitude[None])[0]
+                detections.append((frame_truth(frame), found))
+
+        else:
+            source = self.saliency_source(index)
+
+            def detect(frame: Frame) -> None:
+                found = observer.candidates(source(frame.image, frame.truth))
+                detections.append((frame_truth(frame), found))
 
         fly_unequipped(spec, self.config, self.seed + index, self.renderer, detect)
         return detections
