@@ -73,6 +73,7 @@ from skydodge.perception.tracker import TrackerConfig
 from skydodge.shipped import POLICY, shipped
 
 VISIBLE = STATE_FEATURES.index("visible")
+HINT_MAX_PIXELS = 400  # tracks of smaller targets show the motion detector where to look
 MOTION_DETECTOR = "detector_motion.onnx"  # the daa cameras' default detector (perception/motion/)
 AgentName = Literal["vision", "oracle", "sb3", "policy", "geometric", "pilot", "none"]
 AGENTS: tuple[str, ...] = get_args(AgentName)
@@ -265,6 +266,7 @@ class CameraObserver:
         self.detector = detector
         self.env, self.tracker, self.imu = env, tracker, imu or ImuConfig()
         self._attitudes: deque[np.ndarray] = deque(maxlen=self.imu.latency_frames + 1)
+        self._last_told: np.ndarray | None = None  # the attitude told at the last frame
         self._imu_noise: list[np.random.Generator] = []
         self.tracked: TrackedObserver | None = None  # the tracks, after reset
         self._maps: list[np.ndarray | None] = []  # the last saliency maps (None: skipped)
@@ -280,8 +282,33 @@ class CameraObserver:
         if isinstance(self.detector, MotionDetector):
             self.detector.reset(len(seeds))
         self._attitudes.clear()
+        self._last_told: np.ndarray | None = None
         self._imu_noise = [np.random.default_rng([seed, 0x1A7]) for seed in seeds]
         self._seconds = {"detector": 0.0, "tracker": 0.0}
+
+    def _hints(self, told: np.ndarray) -> list[np.ndarray]:
+        """Where each encounter's confirmed obstacle track expects its target in this frame, for
+        the motion detector to look at: its image state a frame on, turned by the camera's
+        rotation since (the told attitudes'). Tracks of targets over :data:`HINT_MAX_PIXELS`
+        need none: they are seen. Tentative tracks and the challenger's give none, so that a
+        hint never keeps a clutter spot alive long enough to be confirmed."""
+        from skydodge.perception.stabilise import camera_to_world, rotation_homography
+
+        camera, dt = self.env.camera, self.env.dt
+        centre = np.array([camera.width / 2 - 0.5, camera.height / 2 - 0.5])
+        hints = [np.zeros((0, 2)) for _ in range(len(told))]
+        if self._last_told is None:
+            return hints
+        tracker = self.tracked.tracker
+        state = tracker.image_state()[0]
+        small = tracker.confirmed & (np.exp(state[:, 2]) <= HINT_MAX_PIXELS)
+        for row in np.flatnonzero(small):
+            before = camera_to_world(camera, *self._last_told[row])
+            now = camera_to_world(camera, *told[row])
+            point = np.append(state[row, :2] + dt * state[row, 3:5] + centre, 1.0)
+            moved = rotation_homography(camera, before, now) @ point
+            hints[row] = moved[None, :2] / moved[2] - centre
+        return hints
 
     def _told(self, attitude: np.ndarray) -> np.ndarray:
         """The attitude the IMU tells the detector now (:class:`ImuConfig`)."""
@@ -296,7 +323,9 @@ class CameraObserver:
         start = time.perf_counter()
         shown = [frame if on else None for frame, on in zip(frames, active, strict=True)]
         if isinstance(self.detector, MotionDetector):
-            found = self.detector.detect(shown, self._told(attitude))
+            told = self._told(attitude)
+            found = self.detector.detect(shown, told, self._hints(told))
+            self._last_told = told
         else:
             rows = np.flatnonzero(active)
             self._maps = [None] * len(frames)

@@ -34,11 +34,11 @@ import numpy as np
 from skydodge.companion.guard import Guard, GuardConfig
 from skydodge.companion.mavlink import AUTO, GUIDED, AutopilotLink, Telemetry, mode_name
 from skydodge.companion.record import Recorder
-from skydodge.perception.registration import ImageRegistration
 from skydodge.companion.video import VideoFrame, VideoSource
 from skydodge.envs.avoid import EnvConfig, action_references
 from skydodge.errors import SkydodgeError
 from skydodge.geometry import wrap_angle
+from skydodge.perception.registration import ImageRegistration
 from skydodge.pipeline import AgentSpec, Sensed, VisionAgent, make_agent
 
 FRAME_WAIT_S = 0.05  # how long the loop waits for a frame before it looks at the link again

@@ -112,16 +112,25 @@ class MotionDetector:
         return canvas
 
     def detect(
-        self, frames: Sequence[np.ndarray | None], attitude: np.ndarray
+        self,
+        frames: Sequence[np.ndarray | None],
+        attitude: np.ndarray,
+        hints: Sequence[np.ndarray] | None = None,
     ) -> list[list[Candidate] | None]:
         """Each encounter's candidates in its frame (None for a frame not given: that
         encounter is skipped and its history kept). ``attitude`` (N, 3): roll, pitch and
-        heading (rad; any fixed heading offset cancels between frames)."""
+        heading (rad; any fixed heading offset cancels between frames). ``hints``: per
+        encounter, (K, 2) centred image points ``(u, v)`` where its tracks expect a target
+        now; each is verified as a full-resolution proposal of its own, so a track's target
+        is looked at even in a frame where stronger clutter fills the proposals' quota."""
         rotations = [camera_to_world(self.camera, *row) for row in np.asarray(attitude, float)]
-        return self.detect_rotated(frames, rotations)
+        return self.detect_rotated(frames, rotations, hints)
 
     def detect_rotated(
-        self, frames: Sequence[np.ndarray | None], rotations: Sequence[np.ndarray]
+        self,
+        frames: Sequence[np.ndarray | None],
+        rotations: Sequence[np.ndarray],
+        hints: Sequence[np.ndarray] | None = None,
     ) -> list[list[Candidate] | None]:
         """:meth:`detect` with each frame's camera→world rotation given as a matrix."""
         stacks, owners, found_all = [], [], []
@@ -132,6 +141,8 @@ class MotionDetector:
             rotation = rotations[row]
             levels = pyramid(to_grey(frame), self.config.proposals.levels)
             found = propose(levels, self.config.proposals)
+            if hints is not None and len(hints[row]):
+                found = _with_hints(found, np.asarray(hints[row]), frame.shape[:2])
             stacks.append(
                 self.histories[row].stacks(levels, rotation, found, self.config.proposals.levels)
             )
@@ -177,6 +188,30 @@ class MotionDetector:
                 continue
             results.append((candidate, radius))
         return [candidate for candidate, _ in results]
+
+
+def _with_hints(found: Proposals, hints: np.ndarray, shape: tuple[int, int]) -> Proposals:
+    """``found`` and a level-0 proposal at each hint ``(u, v)`` inside the frame that no
+    level-0 proposal already lies within 3 px of."""
+    height, width = shape
+    x = np.round(hints[:, 0] + width / 2 - 0.5).astype(int)
+    y = np.round(hints[:, 1] + height / 2 - 0.5).astype(int)
+    inside = (x >= 0) & (x < width) & (y >= 0) & (y < height)
+    fine = found.level == 0
+    new = [
+        (xi, yi)
+        for xi, yi in zip(x[inside], y[inside], strict=True)
+        if not np.any((np.abs(found.x[fine] - xi) <= 3) & (np.abs(found.y[fine] - yi) <= 3))
+    ]
+    if not new:
+        return found
+    xs, ys = np.array(new).T
+    return Proposals(
+        np.concatenate([found.level, np.zeros(len(new), int)]),
+        np.concatenate([found.x, xs]),
+        np.concatenate([found.y, ys]),
+        np.concatenate([found.contrast, np.zeros(len(new), np.float32)]),
+    )
 
 
 def _target(
