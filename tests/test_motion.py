@@ -219,3 +219,17 @@ def test_a_target_is_found_by_a_candidate_inside_its_grown_box_and_the_rest_are_
     low = scored.figures(0.5)
     assert low["pd"]["rate"] == 0.5 and low["by_class"]["bird"]["n"] == 2
     assert low["pd"]["ci95"][0] < 0.5 < low["pd"]["ci95"][1]
+
+
+def test_a_track_hint_adds_a_full_resolution_proposal_unless_one_is_already_there():
+    from skydodge.perception.motion.detector import _with_hints
+    from skydodge.perception.motion.proposals import Proposals
+
+    found = Proposals(
+        np.array([0, 2]), np.array([100, 10]), np.array([50, 5]), np.ones(2, np.float32)
+    )
+    # (u, v) centred on a 640 × 512 frame: pixel (x, y) is (u + 319.5, v + 255.5)
+    hints = np.array([[101.5 - 319.5, 52.5 - 255.5], [401 - 319.5, 301 - 255.5]])
+    both = _with_hints(found, hints, (512, 640))
+    assert list(both.level) == [0, 2, 0]
+    assert (both.x[-1], both.y[-1]) == (401, 301)  # the far hint only; the near one is there

@@ -309,13 +309,15 @@ def bench_detector(
     camera: Annotated[
         list[CameraName] | None,
         typer.Option(
-            help="Presets whose whole frames the CNN is timed on (repeat; default all); paper, "
-            "the reference of the ratios, always. " + CAMERA_HELP
+            help="Presets whose whole frames the CNN (and, on the daa presets, the motion "
+            "detector with the tracker) is timed on (repeat; default all); paper, the reference "
+            "of the ratios, always. " + CAMERA_HELP
         ),
     ] = None,
 ) -> None:
-    """Frames/s at 320×240 of the CNN (ONNX Runtime, PyTorch), U²-NetP and the baselines, and
-    of the CNN on each camera preset's whole frames."""
+    """Frames/s at 320×240 of the CNN (ONNX Runtime, PyTorch), U²-NetP and the baselines, of
+    the CNN on each camera preset's whole frames, and of the default detector with the tracker
+    (fps_pipeline) on the daa presets."""
     from skydodge.bench.detector import run_detector_benchmark
 
     cameras = [c.value for c in camera] if camera else None
