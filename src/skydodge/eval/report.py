@@ -351,22 +351,25 @@ def safety_section(results: Path, out: Path) -> Section:
         suites.setdefault((str(summary["suite"]), camera), []).append((path, summary))
     parts, sources = [], list(files)
     for (suite, camera), runs in suites.items():
-        rows = [safety_row(path, summary) for path, summary in runs]
+        rows = [safety_row(path, summary, agent_label(summary)) for path, summary in runs]
         parts.append(
             f"### Suite `{suite}`, camera `{camera}`\n\n{markdown_table(SAFETY_HEADER, rows)}"
         )
-        by_class = [row for path, summary in runs for row in class_rows(path, summary)]
+        by_class = [
+            row for path, summary in runs for row in class_rows(path, summary, agent_label(summary))
+        ]
         if by_class:
             parts.append(
                 "Each intruder class against its own volumes (`sim/volumes.py`):\n\n"
                 + markdown_table(CLASS_HEADER, by_class)
             )
         records: dict[str, list[EncounterResult]] = {}
-        agents = [summary["agent"] for _, summary in runs]
+        agents = [agent_label(summary) for _, summary in runs]
         for path, summary in runs:
             found = records_path(path, summary)
             if found is not None:
-                label = summary["agent"] if agents.count(summary["agent"]) == 1 else path.stem
+                label = agent_label(summary)
+                label = label if agents.count(label) == 1 else path.stem
                 records[label] = load_records(found)
                 sources.append(found)
                 if len(records[label]) != summary.get("encounters"):
@@ -384,10 +387,17 @@ def safety_section(results: Path, out: Path) -> Section:
     return Section("Safety", "\n\n".join(parts) + "\n", sources)
 
 
-def safety_row(path: Path, summary: dict) -> list[str]:
+def agent_label(summary: dict) -> str:
+    """The agent of a summary, with the vision agent's detector where the summary names one
+    (two vision agents on one suite differ by it)."""
+    detector = summary.get("detector")
+    return f"{summary['agent']} ({Path(detector).stem})" if detector else str(summary["agent"])
+
+
+def safety_row(path: Path, summary: dict, label: str) -> list[str]:
     with reading([path], "a `skydodge eval` summary"):
         return [
-            str(summary["agent"]),
+            label,
             f"{summary.get('encounters', NONE)} ({summary.get('colliding', NONE)})",
             fmt(summary.get("nmac_rate"), "pct"),
             fmt(summary.get("risk_ratio"), "ratio"),
@@ -412,7 +422,7 @@ CLASS_HEADER = [
 ]
 
 
-def class_rows(path: Path, summary: dict) -> list[list[str]]:
+def class_rows(path: Path, summary: dict, label: str) -> list[list[str]]:
     """A row per intruder class of one summary (none for a summary made before the classes
     had volumes of their own)."""
     rows = []
@@ -422,7 +432,7 @@ def class_rows(path: Path, summary: dict) -> list[list[str]]:
             ci = f" [{interval[0]:.3f}, {interval[1]:.3f}]" if interval else ""
             rows.append(
                 [
-                    str(summary["agent"]),
+                    label,
                     kind,
                     f"{row['encounters']} ({row['colliding']})",
                     fmt(row.get("risk_ratio"), "ratio") + ci,

@@ -464,13 +464,20 @@ def summary(done: Run, suite: str, run: RunConfig, results: Path | None) -> dict
     """The figures of an evaluation, as ``skydodge eval`` writes them (its ``--json``): which
     suite (``suite``: as the user named it) and agent, where the records are, the safety
     figures of ``eval/metrics.py``, and this session's speed and time per stage. The camera
-    preset is named, since the vision agent's figures are the camera's as much as its own."""
+    preset is named, since the vision agent's figures are the camera's as much as its own, and
+    so is the vision agent's detector."""
+    from skydodge.pipeline import default_detector
+
     policy = run.agent.policy_path
+    detector = None
+    if run.agent.name == "vision":
+        detector = display_path(Path(run.agent.detector or default_detector(run.env)))
     return {
         "suite": suite,
         "agent": run.agent.name,
         "policy": display_path(policy) if policy else None,
         "camera": run.env.camera_preset,
+        **({"detector": detector} if detector else {}),
         "results": str(results) if results is not None else None,
         **summarise(done.results),
         "encounters_flown": done.flown,
