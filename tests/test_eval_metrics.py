@@ -178,3 +178,10 @@ def test_the_geometric_rule_resolves_the_head_on_encounters(straight_suite):
         assert result.min_separation_m > result.min_separation_unequipped_m
         assert result.path_deviation_m > 100.0
     assert all(r.manoeuvre_onset_s is not None for r in results if r.nmac_unequipped)
+
+
+def test_no_equipped_nmac_still_has_an_upper_bound_on_the_risk_ratio():
+    """Zero NMACs in 12 colliding encounters is no proof of a zero risk ratio: the upper end
+    is the exact binomial bound, 1 − 0.025^(1/12) = 0.264, over the unequipped rate of 1."""
+    lo, hi = bootstrap_ratio(np.zeros(12, bool), np.ones(12, bool))
+    assert lo == 0.0 and hi == pytest.approx(1 - 0.025 ** (1 / 12))

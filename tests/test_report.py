@@ -264,3 +264,32 @@ def test_the_committed_report_is_the_one_its_results_make(tmp_path, monkeypatch)
     write_report(Path("docs/results"), tmp_path)
     committed = Path("docs/report/report.md").read_text(encoding="utf-8")
     assert (tmp_path / "report.md").read_text(encoding="utf-8") == committed
+
+
+def test_refreshed_figures_are_recomputed_from_the_records_and_nothing_else_changes(tmp_path):
+    """A summary written before the risk ratio's interval had an upper end with no equipped
+    NMAC: refreshed from its records, that interval gains its end and every other key stays."""
+    import json
+    import shutil
+
+    from pathlib import Path
+
+    from skydodge.eval.report import refresh_figures
+
+    name = "heldout6502_fixed_wing_first12_daa-half_vision-motion-nohints"
+    (tmp_path / "safety").mkdir()
+    for suffix in (".json", ".jsonl"):
+        shutil.copy(
+            Path(__file__).parents[1] / "docs/results/safety" / f"{name}{suffix}",
+            tmp_path / "safety",
+        )
+    before = json.loads((tmp_path / "safety" / f"{name}.json").read_text())
+    before["risk_ratio_ci95"] = [0.0, 0.0]  # as the bootstrap alone gave it
+    (tmp_path / "safety" / f"{name}.json").write_text(json.dumps(before))
+    assert refresh_figures(tmp_path) == [tmp_path / "safety" / f"{name}.json"]
+    after = json.loads((tmp_path / "safety" / f"{name}.json").read_text())
+    assert after["risk_ratio_ci95"][1] > 0.2
+    assert {k: v for k, v in after.items() if k != "risk_ratio_ci95" and k != "by_class"} == {
+        k: v for k, v in before.items() if k != "risk_ratio_ci95" and k != "by_class"
+    }
+    assert refresh_figures(tmp_path) == []  # a second refresh finds nothing to change

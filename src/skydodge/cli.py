@@ -112,13 +112,20 @@ def report(
         Path, typer.Option(help="Results folder: detector/, tracking/, learning/, safety/, bench/.")
     ],
     out: Annotated[Path, typer.Option(help="Folder for report.md, report.html and the figures.")],
+    refresh: Annotated[
+        bool,
+        typer.Option(help="First recompute each safety summary's figures from its records."),
+    ] = False,
 ) -> None:
     """Gather the results the other commands wrote into one report (Markdown and HTML).
 
     Nothing is re-run; a part missing from the results folder says which command produces it.
     """
-    from skydodge.eval.report import write_report
+    from skydodge.eval.report import refresh_figures, write_report
 
+    if refresh:
+        for path in refresh_figures(results):
+            console.print(f"refreshed {path}")
     written = write_report(results, out)
     console.print(f"wrote {' and '.join(map(str, written))} (figures beside them)")
 

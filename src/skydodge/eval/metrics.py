@@ -19,6 +19,10 @@ Figures (:func:`summarise`, JSON keys), over all encounters and for each class (
     the encounters are drawn again with replacement, equipped and unequipped flights together,
     so the interval carries their correlation, which a ratio-of-binomials formula would
     ignore; :data:`BOOTSTRAP_RESAMPLES` resamples from a fixed seed, so it is reproducible).
+    With no equipped NMAC at all every resample's ratio is 0, and the bootstrap's interval
+    would be [0, 0], a certainty no finite sample gives: its upper end is then the exact
+    (Clopper–Pearson) 97.5% bound of the equipped NMAC probability with none in ``n``
+    encounters, ``1 − 0.025^(1/n)``, over the unequipped one observed.
 ``lowc_ratio``
     The same ratio for a loss of well clear, where the class has a well clear (aircraft).
 ``induced_nmac_rate``
@@ -123,6 +127,8 @@ def bootstrap_ratio(
     count = len(equipped)
     if not count or not unequipped.sum():
         return None
+    if not equipped.sum():  # the bootstrap cannot see above zero (module docstring)
+        return [0.0, float((1.0 - 0.025 ** (1.0 / count)) / unequipped.mean())]
     rng = np.random.default_rng(seed)
     draws = rng.integers(0, count, size=(resamples, count))
     below = unequipped[draws].sum(axis=1)

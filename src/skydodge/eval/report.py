@@ -394,6 +394,32 @@ def agent_label(summary: dict) -> str:
     return f"{summary['agent']} ({Path(detector).stem})" if detector else str(summary["agent"])
 
 
+def refresh_figures(results: Path) -> list[Path]:
+    """Recompute the figures of every safety summary under ``results`` from the records beside
+    it (``eval/metrics.py``'s :func:`~skydodge.eval.metrics.summarise`), keeping what only the
+    session knew (its speed and timings): after the metrics change, the committed summaries say
+    what the metrics now say of the same flights, without flying them again. A summary whose
+    records are partial is left alone. Returns the summaries rewritten."""
+    from skydodge.config import atomic_write_text
+    from skydodge.eval.metrics import summarise
+
+    written = []
+    for path in sorted((results / "safety").glob("*.json")):
+        summary = load_json(path)
+        found = records_path(path, summary)
+        if found is None:
+            continue
+        records = load_records(found)
+        if len(records) != summary.get("encounters"):
+            continue
+        figures = summarise(records)
+        refreshed = {key: figures.get(key, value) for key, value in summary.items()}
+        if refreshed != summary:
+            atomic_write_text(path, json.dumps(refreshed, indent=2))
+            written.append(path)
+    return written
+
+
 def safety_row(path: Path, summary: dict, label: str) -> list[str]:
     with reading([path], "a `skydodge eval` summary"):
         return [
