@@ -28,12 +28,12 @@ from skydodge.companion.mavlink import (
     VehicleClock,
     VehicleLink,
 )
-from skydodge.perception.registration import ImageRegistration
 from skydodge.companion.sitl import Cut, MjpegServer, SimulatedVehicle
 from skydodge.companion.video import VideoFrame, VideoSource
 from skydodge.envs.avoid import EnvConfig, action_references
 from skydodge.errors import SkydodgeError
 from skydodge.geometry import focal_length_px
+from skydodge.perception.registration import ImageRegistration
 from skydodge.sim.encounters import load_spec
 
 ENV = EnvConfig()

@@ -271,7 +271,6 @@ def test_refreshed_figures_are_recomputed_from_the_records_and_nothing_else_chan
     NMAC: refreshed from its records, that interval gains its end and every other key stays."""
     import json
     import shutil
-
     from pathlib import Path
 
     from skydodge.eval.report import refresh_figures
