@@ -116,8 +116,10 @@ class MjpegServer:
         """Every frame published from now on (a new client gets the newest one at once)."""
         with self._ready:
             self.clients += 1
+            # The newest frame at once; before the first is published, wait for it (a client
+            # that connects first must not be sent the frame there is not yet).
+            sent = max(self._number - 1, 0)
         out.write(b"--frame\r\n")
-        sent = self._number - 1
         while True:
             with self._ready:
                 self._ready.wait_for(lambda sent=sent: self._newer(sent))
