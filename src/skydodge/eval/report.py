@@ -63,6 +63,7 @@ def write_report(results: Path, out: Path) -> list[Path]:
         raise EvalError(f"results folder not found: {results}")
     builders = {
         "detector": detector_section,
+        "motion": motion_section,
         "tracking": tracking_section,
         "learning": learning_section,
         "safety": safety_section,
@@ -236,6 +237,57 @@ TRACKING_COLUMNS = {  # key: (heading, format)
     "ttc_rel_err_median": ("TTC median rel. error", "pct"),
     "false_tracks_per_min": ("false tracks / min", "num"),
 }
+
+
+MOTION_BANDS = ("1-4 px", "4-10 px", "10-100 px", ">100 px")
+
+
+def motion_section(results: Path, out: Path) -> Section:
+    """The motion detector's frame-level scores (``skydodge detector motion score``): per file,
+    a row per detector and operating point, Pd by size band and background with the counts."""
+    files = sorted((results / "motion").glob("*.json"))
+    if not files:
+        return missing(
+            "Motion detector (daa cameras)",
+            "skydodge detector motion score --weights models/detector_motion.onnx --seed 303 "
+            f"--json {results / 'motion' / 'test_seed303.json'}",
+        )
+    header = ["windows", "detector", "operating point", "threshold", "FA / frame", "Pd"]
+    header += [*MOTION_BANDS, "sky", "ground"]
+    rows = []
+    for path in files:
+        payload = load_json(path)
+        with reading([path], "a `skydodge detector motion score` result"):
+            require(payload, "request")
+            request = payload["request"]
+            where = (
+                f"seed {request['seed']}, {request['windows']} ({', '.join(request['cameras'])})"
+            )
+            for name, points in payload.items():
+                if name == "request":
+                    continue
+                for point, figures in points.items():
+                    size, background = figures["by_size"], figures["by_background"]
+                    rows.append(
+                        [
+                            where,
+                            name,
+                            point.replace("_", " "),
+                            fmt(figures["threshold"], "num"),
+                            fmt(figures["false_alarms_per_frame"], "num"),
+                            _pd_cell(figures["pd"]),
+                            *(_pd_cell(size.get(band, {})) for band in MOTION_BANDS),
+                            *(_pd_cell(background.get(b, {})) for b in ("sky", "ground")),
+                        ]
+                    )
+    return Section("Motion detector (daa cameras)", markdown_table(header, rows), files)
+
+
+def _pd_cell(rate: dict) -> str:
+    """A detection rate with its count, e.g. ``0.657 (251)``."""
+    if not rate or rate.get("rate") is None:
+        return NONE
+    return f"{rate['rate']:.3f} ({rate['n']})"
 
 
 def tracking_section(results: Path, out: Path) -> Section:
