@@ -118,10 +118,18 @@ def learning_summary(ppo_median: float) -> dict:
 def results(tmp_path):
     """A results folder with every part."""
     root = tmp_path / "results"
-    for part in ("detector", "tracking", "learning", "safety", "sight", "bench"):
+    for part in ("detector", "motion", "tracking", "learning", "safety", "sight", "bench"):
         (root / part).mkdir(parents=True)
     detectors = [detector_result("cnn", 0.6), detector_result("tophat", 0.3)]
     (root / "detector" / "all.json").write_text(json.dumps(detectors))
+    rate = {"n": 40, "rate": 0.625, "ci95": [0.47, 0.76]}
+    point = {"threshold": 0.9, "false_alarms_per_frame": 0.01, "pd": rate}
+    point |= {"by_size": {"1-4 px": rate}, "by_background": {"sky": rate}}
+    motion = {
+        "request": {"seed": 303, "windows": 40, "cameras": ["daa"]},
+        "motion": {"at_0.5": point},
+    }
+    (root / "motion" / "test.json").write_text(json.dumps(motion))
     tracking = {"method": "cnn", "suite": "tracking", "track_held": 0.875, "pred_rmse_px": 1.234}
     tracking |= {"pred_err_median_px": 0.5, "pred_rmse_hold_px": 2.5, "pred_rmse_drop30_px": 1.75}
     tracking |= {"ttc_rel_err_median": 0.2, "false_tracks_per_min": 0.5}
@@ -151,6 +159,7 @@ def test_the_report_holds_every_table_with_its_numbers(results, tmp_path):
     assert "| cnn | 0.600 | 0.300 |" in text and "| tophat | 0.300 | 0.150 |" in text
     assert "| cnn | tracking | 87.5% | 1.23 | 0.50 | 2.50 | 1.75 | 20.0% | 0.50 |" in text
     assert "| cnn, bird | tracking | 50.0% | 9.00 |" in text  # each intruder kind's figures
+    assert "| seed 303, 40 (daa) | motion | at 0.5 | 0.90 | 0.01 | 0.625 (40) | 0.625 (40) |" in text
     assert "| rbf-ac | 20,000, 20,000, 20,000 | 20,000 | 2.00 | 95% | 97% |" in text
     assert "Non-learning references on the evaluation suite: unequipped 0.0%" in text
     assert "### Suite `mc:20`" in text
@@ -202,7 +211,8 @@ def test_figures_are_png_files_and_the_html_page_embeds_them(results, tmp_path):
     assert (out / "learning_curves.png").read_bytes() == PNG + b"stand-in"  # copied as is
     page = (out / "report.html").read_text()
     assert page.startswith("<!DOCTYPE html>") and "<style>" in page
-    assert page.count("<table") == 7  # detector, tracking, learning, safety, by class, sight, bench
+    assert page.count("<table") == 8  # detector, motion, tracking, learning, safety, by class,
+    # sight, bench
     assert 'src="detector_curves.png"' in page and 'src="learning_curves.png"' in page
 
 
@@ -221,7 +231,8 @@ def test_a_missing_part_says_which_command_measures_it(tmp_path):
     results.mkdir()
     write_report(results, tmp_path / "out")
     text = (tmp_path / "out" / "report.md").read_text()
-    assert text.count("Not measured yet") == 6
+    assert text.count("Not measured yet") == 7
+    assert "skydodge detector motion score --weights models/detector_motion.onnx" in text
     assert f"skydodge track eval --method cnn --json {results / 'tracking' / 'cnn.json'}" in text
     assert f"skydodge eval --suite mc:1000 --agent vision --json {results / 'safety'}" in text
     assert "skydodge detector eval --data DATA" in text and "skydodge policy compare" in text
