@@ -159,7 +159,8 @@ def test_the_report_holds_every_table_with_its_numbers(results, tmp_path):
     assert "| cnn | 0.600 | 0.300 |" in text and "| tophat | 0.300 | 0.150 |" in text
     assert "| cnn | tracking | 87.5% | 1.23 | 0.50 | 2.50 | 1.75 | 20.0% | 0.50 |" in text
     assert "| cnn, bird | tracking | 50.0% | 9.00 |" in text  # each intruder kind's figures
-    assert "| seed 303, 40 (daa) | motion | at 0.5 | 0.90 | 0.01 | 0.625 (40) | 0.625 (40) |" in text
+    motion_row = "| seed 303, 40 (daa) | motion | at 0.5 | 0.90 | 0.01 | 0.625 (40) | 0.625 (40) |"
+    assert motion_row in text
     assert "| rbf-ac | 20,000, 20,000, 20,000 | 20,000 | 2.00 | 95% | 97% |" in text
     assert "Non-learning references on the evaluation suite: unequipped 0.0%" in text
     assert "### Suite `mc:20`" in text
