@@ -233,3 +233,39 @@ def test_a_track_hint_adds_a_full_resolution_proposal_unless_one_is_already_ther
     both = _with_hints(found, hints, (512, 640))
     assert list(both.level) == [0, 2, 0]
     assert (both.x[-1], both.y[-1]) == (401, 301)  # the far hint only; the near one is there
+
+
+def test_a_size_calibration_beside_the_weights_gives_the_candidates_their_size(tmp_path):
+    """A calibration that halves every size, written beside a copy of the shipped weights:
+    the same detections, each with half the mask's pixel count as its size."""
+    import shutil
+
+    from skydodge.config import file_sha256
+    from skydodge.perception.motion.data import windows
+    from skydodge.perception.motion.detector import MotionDetector
+    from skydodge.perception.saliency.size import SizeCalibration, calibration_path
+    from skydodge.shipped import shipped
+    from skydodge.sim.camera import camera_preset
+
+    for suffix in (".pt", ".onnx"):
+        shutil.copy(shipped(f"detector_motion{suffix}"), tmp_path / f"motion{suffix}")
+    weights = tmp_path / "motion.onnx"
+    half = SizeCalibration(np.array([0.0, 10.0]), np.array([0.0, 10.0]) - np.log(2.0))
+    calibration = SizeCalibration(
+        half.blob_log_pixels, half.target_log_pixels, file_sha256(tmp_path / "motion.pt")
+    )
+    calibration.save(calibration_path(weights))
+    camera = CameraConfig(**camera_preset("daa-half").camera())
+    window = next(
+        w
+        for w in windows(4242, 12, cameras=("daa-half",), looks=2, sceneries=2)
+        if w.kind is not None and w.truths[-1].pixels >= 10
+    )
+    found = {}
+    for name, calibrated in (("raw", False), ("calibrated", True)):
+        detector = MotionDetector(camera, weights, calibrated=calibrated)
+        for frame, rotation in zip(window.frames, window.rotations, strict=True):
+            found[name] = detector.detect_rotated([frame], [rotation])[0]
+    assert [c.pixels for c in found["raw"]] == [c.pixels for c in found["calibrated"]]
+    for raw, calibrated in zip(found["raw"], found["calibrated"], strict=True):
+        assert calibrated.size == pytest.approx(max(raw.pixels, 1) / 2, rel=1e-6)

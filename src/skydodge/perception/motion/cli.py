@@ -157,3 +157,17 @@ def motion_predict(
         f"{summary['detections']} detections in {summary['frames']} frames (stabilised by "
         f"{summary['stabilised_by']}): {summary['video']}, {summary['detections_file']}"
     )
+
+
+@motion_app.command("calibrate")
+def motion_calibrate(
+    weights: Annotated[Path, typer.Option(help="Motion detector weights (.pt, .onnx beside).")],
+    seed: Annotated[int, typer.Option(min=0, help="The windows' seed: a training seed only.")],
+    windows: Annotated[int, typer.Option(min=10, help="Rendered windows to measure on.")] = 300,
+) -> None:
+    """Fit what the detector's mask sizes mean (sizes.py) and write it beside the weights."""
+    from skydodge.perception.motion.sizes import fit_sizes
+    from skydodge.perception.saliency.size import calibration_path
+
+    calibration = fit_sizes(weights, seed, windows)
+    console.print(f"wrote {calibration_path(weights)} ({calibration.pairs} detected targets)")

@@ -14,7 +14,9 @@ proposal the target it shows:
 * its *mask*, the pixels at ``mask_level`` or more connected to that peak: the obstacle state's
   ``O`` is their count times ``4^L`` at level ``L``, its centre their probability-weighted
   centroid, taken back to full-resolution pixels;
-* whether the mask touches the image's margin (a cut measurement, ``obstacle.py``).
+* whether the mask touches the image's margin (a cut measurement, ``obstacle.py``);
+* where the weights have a size calibration beside them (``sizes.py``), the target's size
+  ``O`` it gives for the mask's pixel count.
 
 A target proposed at two levels (a 6-px target is a point at level 2 too), or by two maxima of
 one level, is reported once: the candidates, strongest first, each suppress the weaker ones
@@ -43,6 +45,7 @@ from skydodge.perception.motion.proposals import (
     to_grey,
 )
 from skydodge.perception.obstacle import Candidate
+from skydodge.perception.saliency.size import SizeCalibration
 from skydodge.perception.stabilise import camera_to_world
 from skydodge.sim.camera import CameraConfig
 
@@ -73,10 +76,16 @@ class MotionDetector:
         num: int = 1,
         threads: int = 0,
         backend: str = "auto",
+        calibrated: bool = True,
     ) -> None:
+        """``calibrated``: apply the size calibration beside ``weights`` when there is one
+        (``sizes.py``; False: the masks' own pixel counts, to fit one)."""
+        from skydodge.perception.saliency.size import calibration_for
+
         self.camera = camera
         self.config = config or MotionConfig()
         self.verifier = Verifier(weights, threads, backend)
+        self.sizes = calibration_for(Path(weights)) if calibrated else None
         self.histories = [History(camera) for _ in range(num)]
         self._last: list[tuple[Proposals, np.ndarray] | None] = [None] * num
 
@@ -183,6 +192,7 @@ class MotionDetector:
                 width,
                 height,
                 self.config.mask_level,
+                self.sizes,
             )
             if any(np.hypot(candidate.u - kept.u, candidate.v - kept.v) < r for kept, r in results):
                 continue
@@ -223,6 +233,7 @@ def _target(
     width: int,
     height: int,
     mask_level: float,
+    sizes: SizeCalibration | None = None,
 ) -> tuple[Candidate, float]:
     """The candidate one proposal's probabilities show, and the radius (full-resolution px)
     within which it suppresses others."""
@@ -251,6 +262,7 @@ def _target(
     top = (found.y[k] - half + rows.min()) * factor
     bottom = (found.y[k] - half + rows.max() + 1) * factor
     pixels = len(rows) * factor * factor
+    size = float(pixels if sizes is None else sizes.target_pixels(float(pixels)))
     candidate = Candidate(
         u=float(x_full + 0.5 - width / 2),
         v=float(y_full + 0.5 - height / 2),
@@ -259,7 +271,7 @@ def _target(
         mean=float(weights.mean()),
         cut_u=bool(left <= 0 or right >= width),
         cut_v=bool(top <= 0 or bottom >= height),
-        size=float(pixels),
+        size=size,
     )
     radius = max(3.0, 0.5 * max(right - left, bottom - top) + 2.0)
     return candidate, radius
