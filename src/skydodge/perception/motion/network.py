@@ -77,16 +77,9 @@ def save(path: Path, network, **extra) -> None:
 
 def load(path: Path):
     """The network of a weights file (eval mode) and the file's contents; errors name it."""
-    import torch
+    from skydodge.perception.saliency.infer import read_checkpoint
 
-    from skydodge.perception.saliency.infer import torch_load_reason
-
-    if not path.is_file():
-        raise PerceptionError(f"weights file not found: {path}")
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as error:  # torch raises many types for a damaged file
-        raise PerceptionError(f"cannot read weights {path}: {torch_load_reason(error)}") from None
+    payload = read_checkpoint(path)
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise PerceptionError(f"{path} is not a skydodge motion-detector weights file ({FORMAT})")
     network = build()
@@ -139,14 +132,9 @@ def is_motion_weights(path: Path) -> bool:
         except Exception as error:
             raise PerceptionError(f"cannot read ONNX model {path} (corrupt?): {error}") from None
         return [entry.name for entry in model.graph.input] == ["patches"]
-    import torch
+    from skydodge.perception.saliency.infer import read_checkpoint
 
-    from skydodge.perception.saliency.infer import torch_load_reason
-
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as error:
-        raise PerceptionError(f"cannot read weights {path}: {torch_load_reason(error)}") from None
+    payload = read_checkpoint(path)
     return isinstance(payload, dict) and payload.get("format") == FORMAT
 
 

@@ -39,16 +39,22 @@ Backend = Literal["auto", "onnx", "torch"]
 # ------------------------------------------------------------------------------ weights
 
 
-def load_weights(path: Path) -> dict:
-    """The contents of a weights file, checked; errors name the file."""
+def read_checkpoint(path: Path) -> object:
+    """What a PyTorch file holds, read with ``weights_only=True`` (so opening one never runs
+    code); a missing or damaged file raises :class:`PerceptionError` naming it."""
     import torch
 
     if not path.is_file():
         raise PerceptionError(f"weights file not found: {path}")
     try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
+        return torch.load(path, map_location="cpu", weights_only=True)
     except Exception as error:  # torch raises many types for a damaged file
         raise PerceptionError(f"cannot read weights {path}: {torch_load_reason(error)}") from None
+
+
+def load_weights(path: Path) -> dict:
+    """The contents of a weights file, checked; errors name the file."""
+    payload = read_checkpoint(path)
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise PerceptionError(f"{path} is not a skydodge saliency weights file ({FORMAT})")
     return payload
