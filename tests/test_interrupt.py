@@ -39,7 +39,7 @@ def test_ctrl_c_on_eval_with_workers_keeps_the_finished_encounters_and_resumes(t
     os.killpg(flying.pid, signal.SIGINT)
     sent = time.monotonic()
     output, _ = flying.communicate(timeout=30)
-    assert time.monotonic() - sent < 10
+    assert time.monotonic() - sent < 10  # 10.3 s once in CI (2026-12-20): see parallel.stop
     assert flying.returncode == 130
     message = output.decode()
     assert "of 60 encounters kept in" in message and "run the same command again" in message

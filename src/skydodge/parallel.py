@@ -53,7 +53,10 @@ def stop(pool: ProcessPoolExecutor) -> None:
         if process.is_alive():
             process.terminate()
     for process in processes:
-        process.join(timeout=5)
+        process.join(timeout=2)
+        if process.is_alive():  # still starting up, or deaf to SIGTERM: ended for certain
+            process.kill()
+            process.join()
     # With its processes gone, the pool's manager thread ends at once; joined here, it cannot
     # be woken through a pipe already closed by the interpreter's exit (an OSError at exit).
     pool.shutdown(wait=True)
