@@ -464,7 +464,9 @@ def refresh_figures(results: Path) -> list[Path]:
         records = load_records(found)
         if len(records) != summary.get("encounters"):
             continue
-        figures = summarise(records)
+        # In the suite's order, as `skydodge eval` summarises them: the bootstrap draws by
+        # position, and a file resumed or flown by several workers holds them as they came.
+        figures = summarise(sorted(records, key=lambda record: record.index))
         refreshed = {key: figures.get(key, value) for key, value in summary.items()}
         if refreshed != summary:
             atomic_write_text(path, json.dumps(refreshed, indent=2))
