@@ -22,13 +22,18 @@ def records(path):
 @pytest.mark.slow  # ~35 s: three runs of a suite, two of them fresh processes
 def test_ctrl_c_on_eval_with_workers_keeps_the_finished_encounters_and_resumes(tmp_path):
     figures, kept = tmp_path / "run.json", tmp_path / "run.jsonl"
-    # Sixty encounters: after the first two records the rest take long enough for the signal to
-    # land mid-run (with twelve, a loaded machine could see the run end first: CI, 2026-12-20).
-    command = [sys.executable, "-m", "skydodge.cli", "eval", "--suite", "mc:60:5"]
+    command = [sys.executable, "-m", "skydodge.cli", "eval", "--suite", "mc:12:5"]
     command += ["--agent", "geometric", "--workers", "2", "--chunk", "1", "--json", str(figures)]
-    # A session of its own, so that the signal reaches the workers too, as a terminal's ^C does.
+    # A session of its own, so that the signal reaches the workers too, as a terminal's ^C does;
+    # Ctrl-C's default action restored, as a terminal's foreground command has it: a test run
+    # started in the background (`cmd &`, `nohup`) ignores SIGINT, and so would the command
+    # (skydodge keeps an ignored SIGINT ignored), which then flew to its end (CI, 2026-12-20).
     flying = subprocess.Popen(
-        command, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT
+        command,
+        start_new_session=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and flying.poll() is None:
@@ -39,21 +44,19 @@ def test_ctrl_c_on_eval_with_workers_keeps_the_finished_encounters_and_resumes(t
     os.killpg(flying.pid, signal.SIGINT)
     sent = time.monotonic()
     output, _ = flying.communicate(timeout=30)
-    # 0.2 s on a quiet machine; 10.3 s and 22.3 s in two fresh-clone CI runs beside other
-    # jobs (2026-12-20), not yet explained (issue 29's note): the bound catches a hang.
-    assert time.monotonic() - sent < 30
+    assert time.monotonic() - sent < 10
     assert flying.returncode == 130
     message = output.decode()
-    assert "of 60 encounters kept in" in message and "run the same command again" in message
+    assert "of 12 encounters kept in" in message and "run the same command again" in message
     assert "Traceback" not in message
-    assert 2 <= len(records(kept)) < 60
+    assert 2 <= len(records(kept)) < 12
 
     resume = [*command[:-6], "--workers", "1", *command[-4:]]  # the workers change no record
     resumed = subprocess.run(resume, capture_output=True, text=True, timeout=300, check=False)
     assert resumed.returncode == 0, resumed.stdout + resumed.stderr
     reference = tmp_path / "reference.jsonl"
     run = RunConfig(agent=AgentSpec(name="geometric"), chunk=1)
-    run_suite(resolve_eval_suite("mc:60:5"), run, results=reference)
+    run_suite(resolve_eval_suite("mc:12:5"), run, results=reference)
     assert records(kept) == records(reference)  # nothing lost, nothing repeated, bit for bit
 
 
