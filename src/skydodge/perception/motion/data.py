@@ -36,7 +36,7 @@ from rich.progress import Progress
 
 from skydodge.config import atomic_write_bytes, atomic_write_text
 from skydodge.perception import PerceptionError
-from skydodge.perception.motion.patches import FRAMES, PATCH, History
+from skydodge.perception.motion.patches import FRAMES, PATCH, History, patch_corner
 from skydodge.perception.motion.proposals import ProposalConfig, propose, pyramid, to_grey
 
 SIZE_SHARES = (((0.0, 1.0), 0.1), ((1.0, 10.0), 0.4), ((10.0, 100.0), 0.3), ((100.0, 2e3), 0.2))
@@ -258,7 +258,7 @@ def _label(window: Window, config: ProposalConfig, negatives: int, rng, shard: d
     level_masks = {level: level_mask(truth, level) for level in config.levels}
     flags = cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP
     for k, (level, x, y) in enumerate(zip(found.level, found.x, found.y, strict=True)):
-        corner = np.array([[1.0, 0.0, x - PATCH // 2], [0.0, 1.0, y - PATCH // 2], [0, 0, 1]])
+        corner = patch_corner(x, y)
         masks[k] = cv2.warpPerspective(
             level_masks[int(level)], corner, (PATCH, PATCH), flags=flags, borderValue=0
         )

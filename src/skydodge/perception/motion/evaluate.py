@@ -5,7 +5,7 @@ through the motion detector frame by frame, so that its last frame is seen with 
 it, as in flight; the baselines (the single-frame CNN, ``saliency/``, and the white + black
 top-hat) see the last frame alone. Every detector's candidates of that frame are scored the way
 an independent scorer of real footage scores them: a target is found when a candidate's centre
-falls inside its box grown by :data:`GROW_PX`; any other candidate is a false alarm.
+falls inside its box grown by 3 px (``track_eval.on_target``); any other candidate is a false alarm.
 
 Each candidate keeps its score (the motion detector's, or a map's peak), so one run gives the
 whole operating curve: at each threshold, the share of targets found (Pd, by size band and by
@@ -25,8 +25,8 @@ from rich.progress import Progress
 
 from skydodge.perception.motion.data import windows
 from skydodge.perception.obstacle import Candidate
+from skydodge.perception.track_eval import on_target
 
-GROW_PX = 3
 SIZE_BANDS = ((1, 4, "1-4 px"), (4, 10, "4-10 px"), (10, 100, "10-100 px"), (100, 10**9, ">100 px"))
 
 
@@ -43,17 +43,11 @@ class Scored:
     frames: int = 0
 
     def add(self, candidates: list[Candidate], truth, kind: str | None, scenery: int, shape):
-        height, width = shape
         self.frames += 1
         target = truth.bbox if (kind is not None and truth.visible) else None
         best = -1.0
         for candidate in candidates:
-            x, y = candidate.u + width / 2, candidate.v + height / 2  # pixel-edge coordinates
-            inside = target is not None and (
-                target[0] - GROW_PX <= x <= target[2] + GROW_PX
-                and target[1] - GROW_PX <= y <= target[3] + GROW_PX
-            )
-            if inside:
+            if on_target(np.array([candidate.u, candidate.v]), target, shape):
                 best = max(best, candidate.peak)
             else:
                 self.false_scores.append(candidate.peak)

@@ -198,7 +198,7 @@ def _onnx_model(weights: Path) -> bytes:
         if weights.suffix == ".onnx":
             raise PerceptionError(
                 f"{onnx_path} was exported from another version of {pt_path}; re-export it "
-                f"with `skydodge detector export-motion --weights {pt_path}`"
+                f"with `skydodge detector motion export --weights {pt_path}`"
             )
     import tempfile
 

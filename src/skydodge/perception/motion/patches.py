@@ -30,6 +30,11 @@ FRAMES = 3  # the patch now and in the two previous frames
 NOISE_FLOOR = 2.0  # grey levels added to a patch's spread: a flat sky is not amplified
 
 
+def patch_corner(x: int, y: int) -> np.ndarray:
+    """(3, 3): patch pixels → the pixels of its level, for a patch centred on ``(x, y)``."""
+    return np.array([[1.0, 0.0, x - PATCH // 2], [0.0, 1.0, y - PATCH // 2], [0.0, 0.0, 1.0]])
+
+
 def level_scale(level: int) -> np.ndarray:
     """``S`` (3, 3): level-``level`` pixel coordinates → full-resolution ones."""
     s = float(1 << level)
@@ -62,7 +67,7 @@ class History:
         ]
         for k, (level, x, y) in enumerate(zip(found.level, found.x, found.y, strict=True)):
             i = index[int(level)]
-            corner = np.array([[1.0, 0.0, x - PATCH // 2], [0.0, 1.0, y - PATCH // 2], [0, 0, 1]])
+            corner = patch_corner(x, y)
             image = levels[i]
             out[k, 0] = cv2.warpPerspective(
                 image, corner, (PATCH, PATCH), flags=flags, borderMode=cv2.BORDER_REPLICATE

@@ -15,16 +15,17 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 from rich.progress import Progress
 
 from skydodge.config import file_sha256
 from skydodge.perception.motion.data import windows
-from skydodge.perception.motion.evaluate import GROW_PX
 from skydodge.perception.saliency.size import (
     SizeCalibration,
     calibration_path,
     fit_size_calibration,
 )
+from skydodge.perception.track_eval import on_target
 
 
 def fit_sizes(weights: Path, seed: int, count: int, progress: bool = True) -> SizeCalibration:
@@ -49,17 +50,12 @@ def fit_sizes(weights: Path, seed: int, count: int, progress: bool = True) -> Si
             detector.reset(1)
             for frame, rotation in zip(window.frames, window.rotations, strict=True):
                 found = detector.detect_rotated([frame], [rotation])[0]
-            height, width = window.frames[-1].shape[:2]
-            x0, y0, x1, y1 = truth.bbox
-            on_target = [
-                c
-                for c in found
-                if x0 - GROW_PX <= c.u + width / 2 <= x1 + GROW_PX
-                and y0 - GROW_PX <= c.v + height / 2 <= y1 + GROW_PX
-                and not c.cut
+            shape = window.frames[-1].shape[:2]
+            hits = [
+                c for c in found if on_target(np.array([c.u, c.v]), truth.bbox, shape) and not c.cut
             ]
-            if on_target:
-                reported.append(max(on_target, key=lambda c: c.peak).pixels)
+            if hits:
+                reported.append(max(hits, key=lambda c: c.peak).pixels)
                 true.append(float(truth.pixels))
     source = Path(weights).with_suffix(".pt")
     calibration = fit_size_calibration(reported, true, file_sha256(source))
