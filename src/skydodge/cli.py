@@ -22,6 +22,7 @@ from skydodge.errors import SkydodgeError
 from skydodge.eval.cli import eval_command
 from skydodge.exit_cli import debug_option, run
 from skydodge.perception.saliency.cli import data_app, detector_app
+from skydodge.perception.sensor_model.cli import sensor_app
 from skydodge.perception.track_cli import track_app
 from skydodge.sim.presets import CAMERA_CONFIG_HELP, CAMERA_HELP, CameraName
 
@@ -39,6 +40,7 @@ app.add_typer(demos_app, name="demos")
 app.add_typer(data_app, name="data")
 app.add_typer(detector_app, name="detector")
 app.add_typer(track_app, name="track")
+app.add_typer(sensor_app, name="sensor")
 app.command("eval")(eval_command)
 app.command("cockpit")(cockpit_command)
 app.command("fly")(fly_command)

@@ -76,7 +76,19 @@ VISIBLE = STATE_FEATURES.index("visible")
 HINT_MAX_PIXELS = 400  # tracks of smaller targets show the motion detector where to look
 MOTION_DETECTOR = "detector_motion.onnx"  # the daa cameras' default detector (perception/motion/)
 AgentName = Literal["vision", "oracle", "sb3", "policy", "geometric", "pilot", "none"]
+ObserverName = Literal["pixels", "sensor-model"]
 AGENTS: tuple[str, ...] = get_args(AgentName)
+
+
+@dataclass(frozen=True)
+class Truth:
+    """What the simulator knows of N encounters' obstacles beyond the ``Avoid-v0`` features:
+    what the sensor model (``perception/sensor_model/``) conditions the chain's answer on."""
+
+    pixels: np.ndarray  # (N,) the obstacle's true pixel count
+    visible: np.ndarray  # (N,) bool: some of it in the image
+    above_horizon: np.ndarray  # (N,) bool: the sky behind it, not the ground
+    kind: np.ndarray  # (N,) int: its class, an index into sim/intruders.KINDS
 
 
 @dataclass(frozen=True)
@@ -85,6 +97,7 @@ class Sensed:
 
     attitude: np.ndarray  # (N, 3) ownship roll, pitch, heading − mission heading (rad): the IMU
     state: np.ndarray | None = None  # (N, 9) true Avoid-v0 observation; None for vision agents
+    truth: Truth | None = None  # with the state: the rest of the truth
     frames: np.ndarray | None = None  # (N, H, W, 3) uint8 camera frames; only for vision agents
     active: np.ndarray | None = None  # (N,) bool: encounters still flying (None: all); the
     # others' frames are stale and their actions unused, so a vision agent skips their detector
@@ -183,7 +196,10 @@ class PilotAgent(StateAgent):
 
 class Observer(Protocol):
     """Camera frames and ownship attitude in, the ``Avoid-v0`` observation out: the detector
-    and the tracker of N encounters (``perception/``)."""
+    and the tracker of N encounters (``perception/``). (The sensor model, which stands in for
+    them, reads the truth instead: ``reads_frames`` False and ``observe_truth``.)"""
+
+    reads_frames: bool
 
     def reset(self, seeds: Sequence[int]) -> None: ...
 
@@ -209,19 +225,25 @@ class VisionAgent:
     would turn for clutter. It also keeps the policy from the observation of "nothing seen
     yet" (no obstacle, at the image centre), a state no policy met in training."""
 
-    needs_frames = True
-
     def __init__(self, observer: Observer, policy: Policy, frame_rate_hz: float) -> None:
         self.observer = observer
+        self.needs_frames = observer.reads_frames  # False: the sensor model, reading the truth
         self.policy = StateAgent(EngagedPolicy(policy, frame_rate_hz))
+        self.estimate: np.ndarray | None = None  # the last frame's observation (N, 9): what
+        # the policy was shown, kept for the recordings the sensor model is fitted to
 
     def reset(self, seeds: Sequence[int]) -> None:
         self.observer.reset(seeds)
         self.policy.reset(seeds)
+        self.estimate = None
 
     def act(self, sensed: Sensed) -> Decision:
-        active = np.ones(len(sensed.frames), bool) if sensed.active is None else sensed.active
-        estimate = self.observer.observe(sensed.frames, sensed.attitude, active)
+        active = np.ones(len(sensed.attitude), bool) if sensed.active is None else sensed.active
+        if self.needs_frames:
+            estimate = self.observer.observe(sensed.frames, sensed.attitude, active)
+        else:
+            estimate = self.observer.observe_truth(sensed.state, sensed.truth, active)
+        self.estimate = estimate
         decision = self.policy.act(Sensed(sensed.attitude, state=estimate))
         return Decision(
             decision.action,
@@ -255,6 +277,8 @@ class CameraObserver:
     out, whose blobs are the candidates) or the motion detector (``perception/motion/``: the
     frames and the attitude in, candidates out, each encounter's past frames kept). Either way
     the tracker sees candidates, and the time to find them counts as the detector's."""
+
+    reads_frames = True
 
     def __init__(
         self,
@@ -365,7 +389,9 @@ class AgentSpec(StrictModel):
 
     name: AgentName
     policy: str | None = None
-    detector: str | None = None  # the vision agent's detector weights; None: the shipped CNN
+    detector: str | None = None  # the vision agent's detector weights; None: the camera's
+    observer: ObserverName = "pixels"  # the vision agent's: render and detect, or the model
+    sensor_model: str | None = None  # its sensor model file; None: the camera's shipped one
 
     @model_validator(mode="after")
     def _policy_fits(self) -> AgentSpec:
@@ -379,6 +405,15 @@ class AgentSpec(StrictModel):
             )
         if self.detector is not None and self.name != "vision":
             raise ValueError(f"only agent 'vision' has a detector (got {self.detector!r})")
+        if self.name != "vision" and (self.observer != "pixels" or self.sensor_model):
+            raise ValueError("only agent 'vision' has an observer to choose")
+        if self.observer == "sensor-model" and self.detector is not None:
+            raise ValueError(
+                "the sensor model stands in for the detector: give --detector with "
+                "--observer pixels, or the model fitted to that detector with --sensor-model"
+            )
+        if self.sensor_model is not None and self.observer != "sensor-model":
+            raise ValueError("a sensor model file is for --observer sensor-model")
         if self.name in ("geometric", "pilot", "none") and self.policy is not None:
             raise ValueError(f"agent {self.name!r} flies no policy file (got {self.policy!r})")
         return self
@@ -413,6 +448,10 @@ def make_agent(
     policy = load_policy(str(spec.policy_path), rate)
     if threads and "torch" in sys.modules:  # an SB3 policy (or a PyTorch detector) loaded it
         sys.modules["torch"].set_num_threads(threads)
+    if spec.name == "vision" and spec.observer == "sensor-model":
+        from skydodge.perception.sensor_model.model import SensorObserver, load_for_env
+
+        return VisionAgent(SensorObserver(load_for_env(spec.sensor_model, env), rate), policy, rate)
     if spec.name == "vision":
         observer = CameraObserver(
             make_detector(spec.detector, env, threads), env, tracker or TrackerConfig(), imu

@@ -58,7 +58,7 @@ import numpy as np
 from skydodge.envs.avoid import AvoidTask, EnvConfig
 from skydodge.errors import SkydodgeError
 from skydodge.geometry import wrap_angle
-from skydodge.pipeline import Agent, Decision, Sensed
+from skydodge.pipeline import Agent, Decision, Sensed, Truth
 from skydodge.sim.encounters import EncounterSpec
 from skydodge.sim.render import GroundTruth, Renderer
 
@@ -161,7 +161,7 @@ def fly(
             if agent.needs_frames:
                 decision = agent.act(Sensed(attitude, frames=camera.frames, active=~done))
             else:
-                decision = agent.act(Sensed(attitude, state=observation))
+                decision = agent.act(Sensed(attitude, state=observation, truth=_truth(world)))
             outcomes.decided(decision)
         if on_frame is not None:
             for row in np.flatnonzero(shown):
@@ -216,6 +216,7 @@ class _Outcomes:
         self.seen_run, self.tracked_before_alert = np.zeros((2, num))
         self.false_tracks = np.zeros(num, int)
         self.counted_tracks: list[set[int]] = [set() for _ in range(num)]
+        self.last_track = np.full(num, -1)
         self.first_detection, self.first_range = np.full((2, num), np.nan)
         self.engaged, self.engaged_range, self.onset = np.full((3, num), np.nan)
         self.deviation, self.duration, self.returns = np.zeros((3, num))
@@ -248,8 +249,11 @@ class _Outcomes:
         self.reaches_alert |= flying & self.starts_outside & near
 
     def _count_false_tracks(self, track_id: np.ndarray, seen: np.ndarray, flying) -> None:
-        """A track counts once, when first seen confirmed: false if not on the obstacle then."""
-        for row in np.flatnonzero(flying & (track_id >= 0)):
+        """A track counts once, when first seen confirmed: false if not on the obstacle then.
+        (A row whose track is the last frame's has counted it: only the others are looked up.)"""
+        changed = flying & (track_id >= 0) & (track_id != self.last_track)
+        self.last_track = np.where(flying, track_id, self.last_track)
+        for row in np.flatnonzero(changed):
             if int(track_id[row]) not in self.counted_tracks[row]:
                 self.counted_tracks[row].add(int(track_id[row]))
                 self.false_tracks[row] += not seen[row]
@@ -303,6 +307,13 @@ class _Outcomes:
             stage_s=stage_s,
             encounter_frames=encounter_frames,
         )
+
+
+def _truth(world) -> Truth:
+    """The truth a state agent may read besides its observation (the sensor model's input)."""
+    obstacle = world.obstacle
+    above = world.relative[:, 2] < 0.0  # NED: the intruder higher than the ownship
+    return Truth(obstacle.pixels, obstacle.visible, above, world.track.kind)
 
 
 def _frame(task: AvoidTask, row: int, observation, attitude, camera, decision, step_into):

@@ -32,6 +32,11 @@ class AgentChoice(StrEnum):
     NONE = "none"
 
 
+class ObserverChoice(StrEnum):
+    PIXELS = "pixels"
+    SENSOR_MODEL = "sensor-model"
+
+
 class BackendChoice(StrEnum):
     LOCAL = "local"
     RAY = "ray"
@@ -65,6 +70,18 @@ def eval_command(
             help="Detector weights for vision (.pt or .onnx, a motion detector's or a CNN's); "
             "default: the shipped motion detector on the daa cameras, the CNN on paper."
         ),
+    ] = None,
+    observer: Annotated[
+        ObserverChoice,
+        typer.Option(
+            help="Vision: how it sees. pixels: render every frame and detect; sensor-model: "
+            "the detector and tracker replaced by the model fitted to them "
+            "(perception/sensor_model/), thousands of encounters a second."
+        ),
+    ] = ObserverChoice.PIXELS,
+    sensor_model: Annotated[
+        Path | None,
+        typer.Option(help="Vision on the sensor model: its file (default: the camera's own)."),
     ] = None,
     imu_noise_mrad: Annotated[
         float, typer.Option(min=0.0, max=100.0, help="Vision: σ of the attitude's error, mrad.")
@@ -111,13 +128,19 @@ def eval_command(
     from skydodge.outputs import check_output_file
     from skydodge.perception.tracker import TrackerConfig
 
-    inputs = [suite, config, tracker, policy, detector]
+    inputs = [suite, config, tracker, policy, detector, sensor_model]
     check_output_file(json_out, [".json"], inputs, "--json")
     check_output_file(json_out.with_suffix(".jsonl"), [".jsonl"], inputs, "the records file")
     run = validate(
         RunConfig,
         {
-            "agent": {"name": agent.value, "policy": policy, "detector": detector},
+            "agent": {
+                "name": agent.value,
+                "policy": policy,
+                "detector": detector,
+                "observer": observer.value,
+                "sensor_model": str(sensor_model) if sensor_model else None,
+            },
             "env": load_env_config(config, camera and camera.value),
             "tracker": load_toml(TrackerConfig, tracker) if tracker else TrackerConfig(),
             "imu": {"noise_mrad": imu_noise_mrad, "latency_frames": imu_latency_frames},

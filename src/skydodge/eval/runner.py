@@ -63,7 +63,7 @@ from skydodge.parallel import spawn_pool, threads_per_worker
 from skydodge.perception.tracker import TrackerConfig
 from skydodge.pipeline import Agent, AgentSpec, ImuConfig, make_agent
 from skydodge.rollout import fly
-from skydodge.shipped import display_path
+from skydodge.shipped import display_path, shipped
 from skydodge.sim.camera import PinholeCamera
 from skydodge.sim.encounters import (
     EncounterSpec,
@@ -232,6 +232,8 @@ def fingerprint(suite: EncounterSuite, run: RunConfig, chunk: object = None) -> 
     ``chunk``, as a run of that chunk size would have it (how a resumed file is recognised)."""
     policy = run.agent.policy_path
     flown = run.model_dump(mode="json", exclude={"tracker", "imu"})  # with the sensing, below
+    if run.agent.observer == "pixels":  # as before the sensor model: earlier runs resume
+        del flown["agent"]["observer"], flown["agent"]["sensor_model"]
     content = {
         "format": FORMAT,
         "suite": suite.model_dump(mode="json"),
@@ -239,9 +241,20 @@ def fingerprint(suite: EncounterSuite, run: RunConfig, chunk: object = None) -> 
         "policy_sha256": file_sha256(policy) if policy else None,
         "detector_sha256": None,  # kept for the state agents, whose fingerprints stay as they were
     }
-    if run.agent.name == "vision":  # its detector's weights and size calibration, its tracker
+    if run.agent.name == "vision" and run.agent.observer == "sensor-model":
+        content |= {"sensor_model_sha256": file_sha256(_sensor_model_path(run))}
+    elif run.agent.name == "vision":  # its detector's weights and size calibration, its tracker
         content |= _sensing(run)
     return hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()
+
+
+def _sensor_model_path(run: RunConfig) -> Path:
+    """The sensor model file a vision agent on the sensor model flies with."""
+    from skydodge.perception.sensor_model.model import shipped_model_name
+
+    if run.agent.sensor_model:
+        return Path(run.agent.sensor_model)
+    return shipped(shipped_model_name(run.env.camera_preset))
 
 
 def _sensing(run: RunConfig) -> dict:
@@ -469,15 +482,19 @@ def summary(done: Run, suite: str, run: RunConfig, results: Path | None) -> dict
     from skydodge.pipeline import default_detector
 
     policy = run.agent.policy_path
-    detector = None
-    if run.agent.name == "vision":
-        detector = display_path(Path(run.agent.detector or default_detector(run.env)))
+    sensing = {}
+    if run.agent.name == "vision" and run.agent.observer == "sensor-model":
+        model = display_path(_sensor_model_path(run))
+        sensing = {"observer": "sensor-model", "sensor_model": model}
+    elif run.agent.name == "vision":
+        detector = run.agent.detector or default_detector(run.env)
+        sensing = {"detector": display_path(Path(detector))}
     return {
         "suite": suite,
         "agent": run.agent.name,
         "policy": display_path(policy) if policy else None,
         "camera": run.env.camera_preset,
-        **({"detector": detector} if detector else {}),
+        **sensing,
         "results": str(results) if results is not None else None,
         **summarise(done.results),
         "encounters_flown": done.flown,

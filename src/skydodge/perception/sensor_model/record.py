@@ -1,0 +1,183 @@
+"""Recordings of the real chain for the sensor model: the vision agent flown pixel by pixel
+over a suite, every frame's estimated observation kept beside the truth.
+
+The vision agent (renderer → detector → tracker → engaged policy, ``pipeline.py``) flies each
+encounter exactly as ``skydodge eval --agent vision`` flies it (the same seeds: the records of
+one are the frames of the other), in closed loop, so the recording holds what the chain
+delivers while the aircraft turns as well as while it flies straight. Every answered frame
+keeps:
+
+* the true ``Avoid-v0`` observation and the chain's estimate of it (nine features each);
+* the confirmed track's id (−1 for none) and whether the policy was engaged;
+* the truth the model is conditioned on: the target's pixel count and centre, whether it is in
+  view, whether it is above the horizon (sky behind it) or below (ground), and its range.
+
+One file per encounter (``encounter-NNNNNN.npz``, written atomically when the encounter is
+done) and ``request.json`` (the suite, its seed and the run's settings) in the output folder:
+an interrupted recording resumes where it stopped, and a folder made with other settings is
+refused.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+from concurrent.futures import as_completed
+from pathlib import Path
+
+import numpy as np
+from rich.progress import Progress
+
+from skydodge.config import atomic_write_bytes, atomic_write_text, read_npz_arrays
+from skydodge.eval.runner import RunConfig, agent_and_renderer, encounter_seeds
+from skydodge.parallel import spawn_pool, threads_per_worker
+from skydodge.perception import PerceptionError
+from skydodge.pipeline import Decision, Sensed, VisionAgent
+from skydodge.rollout import Frame, fly
+from skydodge.sim.encounters import EncounterSuite
+
+FORMAT = "skydodge-chain/1"
+REQUEST_FILE = "request.json"
+FIELDS = (
+    "time_s",  # (F,)
+    "observation",  # (F, 9) true Avoid-v0 observation
+    "estimate",  # (F, 9) the chain's
+    "track_id",  # (F,) int, −1: no confirmed track
+    "engaged",  # (F,) bool
+    "pixels",  # (F,) the target's true pixel count
+    "uv_px",  # (F, 2) its true centre (px, image centre origin)
+    "visible",  # (F,) bool
+    "above_horizon",  # (F,) bool: sky behind the target
+    "range_m",  # (F,)
+)
+
+
+class _Watched:
+    """The vision agent, with its last decision kept for the per-frame hook."""
+
+    needs_frames = True
+
+    def __init__(self, agent: VisionAgent) -> None:
+        self.agent, self.decision = agent, None
+
+    def reset(self, seeds) -> None:
+        self.agent.reset(seeds)
+
+    def act(self, sensed: Sensed) -> Decision:
+        self.decision = self.agent.act(sensed)
+        return self.decision
+
+    def timings(self) -> dict[str, float]:
+        return self.agent.timings()
+
+
+def record_encounter(
+    index: int, suite: EncounterSuite, run: RunConfig, threads: int = 0
+) -> dict[str, np.ndarray]:
+    """Encounter ``index`` of ``suite`` flown by the vision agent of ``run``, every answered
+    frame's estimate and truth (module docstring)."""
+    agent, renderer = agent_and_renderer(run, threads)
+    if not isinstance(agent, VisionAgent):
+        raise PerceptionError("the chain's recordings are of the vision agent")
+    watched = _Watched(agent)
+    rows: dict[str, list] = {name: [] for name in FIELDS}
+
+    def keep(frame: Frame) -> None:
+        if frame.action is None:  # the frame the encounter ended in: not answered
+            return
+        own, intruder = frame.positions
+        info = frame.info
+        rows["time_s"].append(info["time_s"])
+        rows["observation"].append(frame.observation)
+        rows["estimate"].append(agent.estimate[0])
+        rows["track_id"].append(int(watched.decision.track_id[0]))
+        rows["engaged"].append(frame.engaged)
+        rows["pixels"].append(info["pixels"])
+        rows["uv_px"].append((info["u"], info["v"]))
+        rows["visible"].append(info["visible"])
+        rows["above_horizon"].append(intruder[2] < own[2])  # NED: up is negative
+        rows["range_m"].append(info["range_m"])
+
+    spec = suite.encounters[index]
+    fly(watched, [spec], [encounter_seeds(suite.seed, index)], run.flown_env, renderer, keep)
+    return {name: np.asarray(values) for name, values in rows.items()}
+
+
+def encounter_file(out: Path, index: int) -> Path:
+    return out / f"encounter-{index:06d}.npz"
+
+
+def record_suite(
+    suite: EncounterSuite, run: RunConfig, out: Path, workers: int = 1, progress: bool = True
+) -> Path:
+    """Record every encounter of ``suite`` into ``out`` (module docstring), resuming a folder
+    left by an interrupted recording of the same request."""
+    from skydodge.outputs import check_output_folder
+
+    out = check_output_folder(Path(out), what="--out")
+    request = {
+        "format": FORMAT,
+        "suite": suite.name,
+        "suite_seed": suite.seed,
+        "kinds": [spec.intruder.kind.value for spec in suite.encounters],
+        "run": run.model_dump(mode="json"),
+    }
+    request_file = out / REQUEST_FILE
+    if request_file.is_file():
+        if json.loads(request_file.read_text()) != request:
+            raise PerceptionError(f"{out} holds recordings of other settings; use a new folder")
+    else:
+        out.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(request_file, json.dumps(request, indent=1) + "\n")
+    todo = [i for i in range(len(suite)) if not encounter_file(out, i).is_file()]
+    with Progress(disable=not progress) as bar:
+        task = bar.add_task(f"chain recordings → {out}", total=len(todo))
+        if workers == 1:
+            for index in todo:
+                _write(encounter_file(out, index), record_encounter(index, suite, run))
+                bar.advance(task)
+            return out
+        threads = threads_per_worker(workers)
+        with spawn_pool(workers) as pool:
+            futures = {
+                pool.submit(record_encounter, index, suite, run, threads): index for index in todo
+            }
+            for future in as_completed(futures):
+                _write(encounter_file(out, futures[future]), future.result())
+                bar.advance(task)
+    return out
+
+
+def _write(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, **arrays)
+    atomic_write_bytes(path, buffer.getvalue())
+
+
+def read_recordings(folder: Path) -> tuple[dict, list[dict[str, np.ndarray]]]:
+    """A recording folder's request and its encounters' frames (in suite order); a folder that
+    is not a recording, or an encounter file that is damaged, is refused by name."""
+    folder = Path(folder)
+    request_file = folder / REQUEST_FILE
+    try:
+        request = json.loads(request_file.read_text())
+    except (OSError, ValueError) as error:
+        message = f"{folder} is not a chain recording ({request_file}: {error})"
+        raise PerceptionError(message) from None
+    if request.get("format") != FORMAT:
+        raise PerceptionError(f"{request_file}: not a {FORMAT} recording")
+    encounters = []
+    for index in range(len(request["kinds"])):
+        path = encounter_file(folder, index)
+        if not path.is_file():
+            continue  # not recorded yet: the folder of an interrupted recording
+        try:
+            arrays = read_npz_arrays(path)
+        except ValueError as error:
+            raise PerceptionError(f"{path}: {error}") from None
+        if set(arrays) != set(FIELDS):
+            raise PerceptionError(f"{path}: not an encounter of a {FORMAT} recording")
+        encounters.append(arrays | {"kind": request["kinds"][index], "index": index})
+    if not encounters:
+        raise PerceptionError(f"{folder} holds no recorded encounter yet")
+    return request, encounters
