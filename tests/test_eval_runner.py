@@ -158,6 +158,8 @@ def test_ray_and_a_process_pool_give_byte_identical_records(tmp_path):
 class FrameRecorder:
     """A stand-in detector and tracker: records what it is shown, reports nothing in view."""
 
+    reads_frames = True
+
     def reset(self, seeds):
         self.frames = []
 

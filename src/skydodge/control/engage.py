@@ -86,7 +86,11 @@ def on_collision_course(window: np.ndarray, config: CollisionCourse) -> np.ndarr
 class EngagedPolicy:
     """Fly the mission (``a = 0``) until the obstacle is on a collision course, then let
     ``policy`` fly for the rest of the episode (module docstring). ``frame_rate_hz`` is the
-    env's: the judgement's window is counted in its frames."""
+    env's: the judgement's window is counted in its frames.
+
+    ``policy`` is a learned one, memoryless (``policy.py``), so it is asked only for the
+    engaged encounters' actions: in a large batch most are still flying their mission, and
+    asking for theirs was most of the sensor model's flights' time."""
 
     def __init__(
         self, policy: Policy, frame_rate_hz: float, config: CollisionCourse | None = None
@@ -106,5 +110,7 @@ class EngagedPolicy:
         self.seen = np.roll(self.seen, 1, axis=0)
         self.seen[0] = observation
         self.engaged |= on_collision_course(self.seen, self.config)
-        action = np.asarray(self.policy.act(observation), dtype=float)
-        return np.where(self.engaged[:, None], action, 0.0)
+        action = np.zeros((len(observation), 2))
+        if self.engaged.any():
+            action[self.engaged] = self.policy.act(np.asarray(observation)[self.engaged])
+        return action

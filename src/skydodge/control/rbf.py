@@ -98,8 +98,14 @@ class RBFFeatures:
         return -0.5 * np.einsum("nkd,nkd->nk", offset, offset), offset / self.sigma
 
     def __call__(self, observation: np.ndarray) -> np.ndarray:
-        """Features (N, K) of observations (N, obs)."""
-        z, _ = self._logits(observation)
+        """Features (N, K) of observations (N, obs). The squared distances are expanded into
+        a matrix product, ``|x|² − 2 x·c + |c|²`` in σ units, which is what lets the policy
+        act for a million encounters: :meth:`_logits`' (N, K, D) offsets cost ten times more,
+        and only the gradient needs them."""
+        x = self.scaled(observation) / self.sigma
+        c = self.centres / self.sigma
+        squared = (x**2).sum(axis=1)[:, None] - 2.0 * x @ c.T + (c**2).sum(axis=1)[None, :]
+        z = -0.5 * np.maximum(squared, 0.0)
         if not self.config.normalised:
             return np.exp(z)
         z = np.exp(z - z.max(axis=1, keepdims=True))

@@ -4,9 +4,11 @@ Every recorded frame is first judged as the rollout judges it (``rollout.sees_th
 the chain *tracks the obstacle* when its confirmed track's centre is on the target; a track
 reported elsewhere is a *clutter track*. Then, per cell of the model:
 
-* ``acquire``: of the frames after one without the obstacle tracked, with the target in view
-  for at least ``confirm_hits`` frames, the share in which it is tracked; ``lose``: of the
-  frames after one with it tracked and the target still in view, the share without it;
+* ``lose``: of the frames after one with the obstacle tracked and the target still in view,
+  the share without that track on it (a track handed to another, as the tracker's challenger
+  may, is lost and a new one acquired); ``acquire``: of the frames without the last frame's
+  track kept, with the target in view for at least ``confirm_hits`` frames, the share in which
+  it is tracked (the model tries at once after a loss, as this counts);
 * ``mean``, ``std``: the estimate's error, feature by feature, over the frames with the
   obstacle tracked (the rates' and the looming's only where the truth has them: the target in
   view in the frame before too); ``rho``: the lag-one correlation of the standardised error
@@ -62,12 +64,14 @@ def judged(frames: dict[str, np.ndarray], env: EnvConfig) -> dict[str, np.ndarra
         visible=frames["visible"].astype(bool),
     )
     tracked = sees_the_obstacle(decision, obstacle, env)
+    track_id = frames["track_id"]
     clutter = (estimate[:, 6] > 0.5) & ~tracked
     run = np.zeros(len(tracked), int)
     age = np.zeros(len(tracked), int)
     for t in range(len(tracked)):
         run[t] = run[t - 1] + 1 if t and obstacle.visible[t] else int(obstacle.visible[t])
-        age[t] = age[t - 1] + 1 if t and tracked[t] and tracked[t - 1] else 0
+        same = t and tracked[t] and tracked[t - 1] and track_id[t] == track_id[t - 1]
+        age[t] = age[t - 1] + 1 if same else 0
     return frames | {"tracked": tracked, "clutter": clutter, "in_view_run": run, "age": age}
 
 
@@ -112,7 +116,7 @@ def fit(folders: list[Path]) -> SensorModel:
     lose_n, lose_k = np.zeros((2, kinds, 2, bands))
     error_n = np.zeros((kinds, ages, bands, IMAGE_FEATURES))
     error_sum, error_square = np.zeros((2, kinds, ages, bands, IMAGE_FEATURES))
-    tracks: list[tuple[int, np.ndarray, np.ndarray]] = []  # class, errors, cells
+    tracks: list[tuple] = []  # per encounter: class, errors, (age, band) cells, track ids
     clutter_frames = np.zeros(kinds)
     clutter_births = np.zeros(kinds)
     bank: list[np.ndarray] = []
@@ -121,15 +125,17 @@ def fit(folders: list[Path]) -> SensorModel:
         frames = judged(recorded, env)
         k = [kind.value for kind in KINDS].index(recorded["kind"])
         tracked, visible = frames["tracked"], frames["visible"].astype(bool)
+        track_id = frames["track_id"]
         band = size_band(frames["pixels"])
         ground = (~frames["above_horizon"].astype(bool)).astype(int)
         before, now = slice(None, -1), slice(1, None)
-        ready = ~tracked[before] & visible[now] & (frames["in_view_run"][now] >= confirm)
+        kept = tracked[before] & tracked[now] & (track_id[before] == track_id[now])
+        ready = ~kept & visible[now] & (frames["in_view_run"][now] >= confirm)
         np.add.at(acquire_n, (k, ground[now][ready], band[now][ready]), 1)
         np.add.at(acquire_k, (k, ground[now][ready], band[now][ready]), tracked[now][ready])
         held = tracked[before] & visible[now]
         np.add.at(lose_n, (k, ground[now][held], band[now][held]), 1)
-        np.add.at(lose_k, (k, ground[now][held], band[now][held]), ~tracked[now][held])
+        np.add.at(lose_k, (k, ground[now][held], band[now][held]), ~kept[held])
 
         error = frames["estimate"][:, :IMAGE_FEATURES] - frames["observation"][:, :IMAGE_FEATURES]
         has = np.repeat(tracked[:, None], IMAGE_FEATURES, axis=1)
@@ -139,9 +145,9 @@ def fit(folders: list[Path]) -> SensorModel:
         np.add.at(error_n, cells, has)
         np.add.at(error_sum, cells, np.where(has, error, 0.0))
         np.add.at(error_square, cells, np.where(has, error**2, 0.0))
-        tracks.append((k, np.where(has, error, np.nan), np.column_stack([age, band])))
+        tracks.append((k, np.where(has, error, np.nan), np.column_stack([age, band]), track_id))
 
-        clutter, track_id = frames["clutter"], frames["track_id"]
+        clutter = frames["clutter"]
         same_track = np.concatenate([[False], clutter[:-1] & (track_id[:-1] == track_id[1:])])
         starts = clutter & ~same_track
         starts &= ~_seen_before(track_id, tracked)  # the obstacle's own track, off it a while
@@ -210,9 +216,10 @@ def _correlation(tracks, mean: np.ndarray, std: np.ndarray, kinds: int) -> np.nd
     """(K, 6) lag-one correlation of the standardised errors within each track, per class,
     pulled towards all classes' as the other tables are."""
     products, squares = np.zeros((2, kinds, IMAGE_FEATURES))
-    for k, error, cells in tracks:
+    for k, error, cells, track_id in tracks:
         z = (error - mean[k, cells[:, 0], cells[:, 1]]) / std[k, cells[:, 0], cells[:, 1]]
-        pair = np.isfinite(z[1:]) & np.isfinite(z[:-1])
+        same = (track_id[1:] == track_id[:-1])[:, None]
+        pair = np.isfinite(z[1:]) & np.isfinite(z[:-1]) & same
         products[k] += np.where(pair, z[1:] * z[:-1], 0.0).sum(axis=0)
         squares[k] += np.where(pair, 0.5 * (z[1:] ** 2 + z[:-1] ** 2), 0.0).sum(axis=0)
     return np.clip(_shrunk(products, squares, (0,)), -0.99, 0.999)
