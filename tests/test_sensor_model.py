@@ -18,19 +18,22 @@ from skydodge.perception.sensor_model.model import (
     uniform,
 )
 from skydodge.perception.sensor_model.record import FORMAT, REQUEST_FILE, _write, encounter_file
-from skydodge.pipeline import AgentSpec, Truth
+from skydodge.pipeline import AgentSpec
+from skydodge.sim.world import Truth
 
 ENV = EnvConfig()  # the paper camera, 10 Hz
 KINDS, BANDS, AGES = 3, len(SIZE_EDGES) - 1, len(AGE_EDGES_S) - 1
 
 
 def synthetic_model(
-    acquire=1.0, lose=0.0, mean=0.0, std=0.0, rho=0.5, clutter_rate=0.0, bank=()
+    acquire=1.0, lose=0.0, mean=0.0, std=0.0, rho=0.5, clutter_rate=0.0, bank=(), reacquire=None
 ) -> SensorModel:
-    """A model of known tables; ``bank``: clutter tracks of the fixed-wing class, (L, 6) each."""
+    """A model of known tables; ``bank``: clutter tracks of the fixed-wing class, (L, 6) each;
+    ``reacquire`` by default ``acquire``."""
     starts = np.concatenate([[0], np.cumsum([len(track) for track in bank])]).astype(int)
     return SensorModel(
         acquire=np.full((KINDS, 2, BANDS), acquire),
+        reacquire=np.full((KINDS, 2, BANDS), acquire if reacquire is None else reacquire),
         lose=np.full((KINDS, 2, BANDS), lose),
         mean=np.full((KINDS, AGES, BANDS, IMAGE_FEATURES), mean),
         std=np.full((KINDS, AGES, BANDS, IMAGE_FEATURES), std),
@@ -165,12 +168,20 @@ def write_recording(folder, model, encounters=30, frames=300, seed=0):
 def test_the_fit_gives_back_the_tables_of_the_chain_it_was_recorded_from(tmp_path):
     bank = [np.tile([-0.8, 0.6, 0.01, 0.0, 0.0, 0.0], (6, 1))]
     known = synthetic_model(
-        acquire=0.2, lose=0.05, mean=0.002, std=0.004, rho=0.8, clutter_rate=0.03, bank=bank
+        acquire=0.2,
+        reacquire=0.5,
+        lose=0.05,
+        mean=0.002,
+        std=0.004,
+        rho=0.8,
+        clutter_rate=0.03,
+        bank=bank,
     )
-    write_recording(tmp_path / "chain", known)
+    write_recording(tmp_path / "chain", known, encounters=60)
     fitted = fit([tmp_path / "chain"])
     cell = (0, 0, size_band(np.array([20.0]))[0])  # fixed wing, sky, 10–30 px
-    assert fitted.acquire[cell] == pytest.approx(0.2, abs=0.03)
+    assert fitted.acquire[cell] == pytest.approx(0.2, abs=0.05)  # once an encounter
+    assert fitted.reacquire[cell] == pytest.approx(0.5, abs=0.05)
     assert fitted.lose[cell] == pytest.approx(0.05, abs=0.01)
     assert fitted.mean[0, 2, cell[2], 0] == pytest.approx(0.002, abs=0.0005)
     assert fitted.std[0, 2, cell[2], 0] == pytest.approx(0.004, abs=0.0005)

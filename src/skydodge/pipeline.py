@@ -71,6 +71,7 @@ from skydodge.perception.saliency import SaliencyMethod, make_method
 from skydodge.perception.tracked import FRAME_LOST, TrackedObserver
 from skydodge.perception.tracker import TrackerConfig
 from skydodge.shipped import POLICY, shipped
+from skydodge.sim.world import Truth
 
 VISIBLE = STATE_FEATURES.index("visible")
 HINT_MAX_PIXELS = 400  # tracks of smaller targets show the motion detector where to look
@@ -78,17 +79,6 @@ MOTION_DETECTOR = "detector_motion.onnx"  # the daa cameras' default detector (p
 AgentName = Literal["vision", "oracle", "sb3", "policy", "geometric", "pilot", "none"]
 ObserverName = Literal["pixels", "sensor-model"]
 AGENTS: tuple[str, ...] = get_args(AgentName)
-
-
-@dataclass(frozen=True)
-class Truth:
-    """What the simulator knows of N encounters' obstacles beyond the ``Avoid-v0`` features:
-    what the sensor model (``perception/sensor_model/``) conditions the chain's answer on."""
-
-    pixels: np.ndarray  # (N,) the obstacle's true pixel count
-    visible: np.ndarray  # (N,) bool: some of it in the image
-    above_horizon: np.ndarray  # (N,) bool: the sky behind it, not the ground
-    kind: np.ndarray  # (N,) int: its class, an index into sim/intruders.KINDS
 
 
 @dataclass(frozen=True)

@@ -58,7 +58,7 @@ import numpy as np
 from skydodge.envs.avoid import AvoidTask, EnvConfig
 from skydodge.errors import SkydodgeError
 from skydodge.geometry import wrap_angle
-from skydodge.pipeline import Agent, Decision, Sensed, Truth
+from skydodge.pipeline import Agent, Decision, Sensed
 from skydodge.sim.encounters import EncounterSpec
 from skydodge.sim.render import GroundTruth, Renderer
 
@@ -161,7 +161,8 @@ def fly(
             if agent.needs_frames:
                 decision = agent.act(Sensed(attitude, frames=camera.frames, active=~done))
             else:
-                decision = agent.act(Sensed(attitude, state=observation, truth=_truth(world)))
+                sensed = Sensed(attitude, state=observation, truth=world.truth(), active=~done)
+                decision = agent.act(sensed)
             outcomes.decided(decision)
         if on_frame is not None:
             for row in np.flatnonzero(shown):
@@ -307,13 +308,6 @@ class _Outcomes:
             stage_s=stage_s,
             encounter_frames=encounter_frames,
         )
-
-
-def _truth(world) -> Truth:
-    """The truth a state agent may read besides its observation (the sensor model's input)."""
-    obstacle = world.obstacle
-    above = world.relative[:, 2] < 0.0  # NED: the intruder higher than the ownship
-    return Truth(obstacle.pixels, obstacle.visible, above, world.track.kind)
 
 
 def _frame(task: AvoidTask, row: int, observation, attitude, camera, decision, step_into):

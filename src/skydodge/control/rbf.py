@@ -77,8 +77,8 @@ class RBFFeatures:
 
     def __init__(self, config: RBFConfig | None = None) -> None:
         self.config = config or RBFConfig()
-        axes = [np.linspace(0.0, 1.0, n) for n in self.config.centres]
-        self.centres = np.array(list(itertools.product(*axes)))  # (K, D)
+        self._axes = [np.linspace(0.0, 1.0, n) for n in self.config.centres]
+        self.centres = np.array(list(itertools.product(*self._axes)))  # (K, D)
         self.sigma = self.config.width / (np.array(self.config.centres) - 1.0)  # (D,)
         self._low = np.array(self.config.low)
         self._scale = 1.0 / (np.array(self.config.high) - self._low)
@@ -98,18 +98,24 @@ class RBFFeatures:
         return -0.5 * np.einsum("nkd,nkd->nk", offset, offset), offset / self.sigma
 
     def __call__(self, observation: np.ndarray) -> np.ndarray:
-        """Features (N, K) of observations (N, obs). The squared distances are expanded into
-        a matrix product, ``|x|² − 2 x·c + |c|²`` in σ units, which is what lets the policy
-        act for a million encounters: :meth:`_logits`' (N, K, D) offsets cost ten times more,
-        and only the gradient needs them."""
-        x = self.scaled(observation) / self.sigma
-        c = self.centres / self.sigma
-        squared = (x**2).sum(axis=1)[:, None] - 2.0 * x @ c.T + (c**2).sum(axis=1)[None, :]
-        z = -0.5 * np.maximum(squared, 0.0)
-        if not self.config.normalised:
-            return np.exp(z)
-        z = np.exp(z - z.max(axis=1, keepdims=True))
-        return z / z.sum(axis=1, keepdims=True)
+        """Features (N, K) of observations (N, obs).
+
+        The grid makes the Gaussian separable: ``exp(z_k) = Π_d exp(−½((x̂_d − c_kd)/σ_d)²)``,
+        so the features are the outer product of one short factor per input (9 + 5 + 6
+        exponentials a row for the default grid instead of 270), each divided by its largest
+        entry, which the softmax's normalisation cancels and which keeps far inputs finite.
+        That is what lets the policy act for a million encounters; only the gradient needs
+        :meth:`_logits`' (N, K, D) offsets."""
+        x = self.scaled(observation)
+        phi = np.ones((len(x), 1))
+        for d, (axis, sigma) in enumerate(zip(self._axes, self.sigma, strict=True)):
+            z = -0.5 * ((x[:, d : d + 1] - axis) / sigma) ** 2  # (N, n_d)
+            if self.config.normalised:
+                z -= z.max(axis=1, keepdims=True)
+            phi = (phi[:, :, None] * np.exp(z)[:, None, :]).reshape(len(x), -1)
+        if self.config.normalised:
+            phi /= phi.sum(axis=1, keepdims=True)
+        return phi
 
     def jacobian(self, observation: np.ndarray) -> np.ndarray:
         """``∂φ_k/∂x_d`` (N, K, D) with respect to the selected, unscaled columns."""

@@ -116,6 +116,17 @@ def ratio(equipped: np.ndarray, unequipped: np.ndarray) -> float | None:
     return float(equipped.sum() / unequipped.sum()) if unequipped.sum() else None
 
 
+def wilson(successes: int, trials: int) -> list[float] | None:
+    """The 95% Wilson score interval of a share of ``successes`` in ``trials`` (None for none):
+    unlike the normal approximation, it stays inside [0, 1] and is honest at a few trials."""
+    if trials == 0:
+        return None
+    p, z = successes / trials, 1.96
+    centre = (p + z * z / (2 * trials)) / (1 + z * z / trials)
+    half = z * np.sqrt(p * (1 - p) / trials + z * z / (4 * trials**2)) / (1 + z * z / trials)
+    return [float(centre - half), float(centre + half)]
+
+
 def bootstrap_ratio(
     equipped: np.ndarray,
     unequipped: np.ndarray,

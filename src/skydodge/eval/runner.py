@@ -62,7 +62,7 @@ from skydodge.eval.metrics import EncounterResult, summarise
 from skydodge.parallel import spawn_pool, threads_per_worker
 from skydodge.perception.tracker import TrackerConfig
 from skydodge.pipeline import Agent, AgentSpec, ImuConfig, make_agent
-from skydodge.rollout import fly
+from skydodge.rollout import Flight, fly
 from skydodge.shipped import display_path, shipped
 from skydodge.sim.camera import PinholeCamera
 from skydodge.sim.encounters import (
@@ -190,40 +190,53 @@ def fly_chunk(
     flight = fly(agent, specs, seeds, run.flown_env, renderer)
     reference = flight
     if run.agent.name != "none":
-        unequipped = make_agent(AgentSpec(name="none"), run.env)
-        reference = fly(unequipped, specs, seeds, run.flown_env)
+        reference = fly_unequipped(specs, seeds, run)
     timing_ms = {
         stage: 1000.0 * seconds / flight.encounter_frames
         for stage, seconds in flight.stage_s.items()
     }
-    lines = []
+    results = encounter_results(indices, specs, flight, reference)
+    return [{"result": r.model_dump(mode="json"), "timing_ms": timing_ms} for r in results]
+
+
+def fly_unequipped(specs: list[EncounterSpec], seeds: list, run: RunConfig) -> Flight:
+    """The reference flights: the same encounters, unequipped (straight on)."""
+    return fly(make_agent(AgentSpec(name="none"), run.env), specs, seeds, run.flown_env)
+
+
+def encounter_results(
+    indices: list[int], specs: list[EncounterSpec], flight: Flight, reference: Flight
+) -> list[EncounterResult]:
+    """Each encounter's record: its flight by the agent and its unequipped reference."""
+    results = []
     for row, (index, spec) in enumerate(zip(indices, specs, strict=True)):
-        result = EncounterResult(
-            index=index,
-            name=spec.name,
-            intruder=spec.intruder.kind.value,
-            geometry=spec.cpa.geometry.value,
-            outcome=flight.outcome[row],
-            nmac=bool(flight.nmac[row]),
-            lowc=bool(flight.lowc[row]),
-            collision=bool(flight.collision[row]),
-            min_horizontal_m=float(flight.min_horizontal[row]),
-            min_vertical_m=float(flight.min_vertical[row]),
-            min_separation_m=float(flight.min_separation[row]),
-            first_detection_s=optional(flight.first_detection[row]),
-            first_detection_range_m=optional(flight.first_detection_range[row]),
-            manoeuvre_onset_s=optional(flight.manoeuvre_onset[row]),
-            path_deviation_m=float(flight.path_deviation[row]),
-            duration_s=float(flight.duration[row]),
-            tracked_before_alert_s=float(flight.tracked_before_alert[row]),
-            reaches_alert=bool(flight.reaches_alert[row]),
-            false_tracks=int(flight.false_tracks[row]),
-            nmac_unequipped=bool(reference.nmac[row]),
-            lowc_unequipped=bool(reference.lowc[row]),
-            min_separation_unequipped_m=float(reference.min_separation[row]),
+        results.append(
+            EncounterResult(
+                index=index,
+                name=spec.name,
+                intruder=spec.intruder.kind.value,
+                geometry=spec.cpa.geometry.value,
+                outcome=flight.outcome[row],
+                nmac=bool(flight.nmac[row]),
+                lowc=bool(flight.lowc[row]),
+                collision=bool(flight.collision[row]),
+                min_horizontal_m=float(flight.min_horizontal[row]),
+                min_vertical_m=float(flight.min_vertical[row]),
+                min_separation_m=float(flight.min_separation[row]),
+                first_detection_s=optional(flight.first_detection[row]),
+                first_detection_range_m=optional(flight.first_detection_range[row]),
+                manoeuvre_onset_s=optional(flight.manoeuvre_onset[row]),
+                path_deviation_m=float(flight.path_deviation[row]),
+                duration_s=float(flight.duration[row]),
+                tracked_before_alert_s=float(flight.tracked_before_alert[row]),
+                reaches_alert=bool(flight.reaches_alert[row]),
+                false_tracks=int(flight.false_tracks[row]),
+                nmac_unequipped=bool(reference.nmac[row]),
+                lowc_unequipped=bool(reference.lowc[row]),
+                min_separation_unequipped_m=float(reference.min_separation[row]),
+            )
         )
-        lines.append({"result": result.model_dump(mode="json"), "timing_ms": timing_ms})
-    return lines
+    return results
 
 
 # ------------------------------------------------------------------------------ results file
@@ -242,13 +255,13 @@ def fingerprint(suite: EncounterSuite, run: RunConfig, chunk: object = None) -> 
         "detector_sha256": None,  # kept for the state agents, whose fingerprints stay as they were
     }
     if run.agent.name == "vision" and run.agent.observer == "sensor-model":
-        content |= {"sensor_model_sha256": file_sha256(_sensor_model_path(run))}
+        content |= {"sensor_model_sha256": file_sha256(sensor_model_path(run))}
     elif run.agent.name == "vision":  # its detector's weights and size calibration, its tracker
         content |= _sensing(run)
     return hashlib.sha256(json.dumps(content, sort_keys=True).encode()).hexdigest()
 
 
-def _sensor_model_path(run: RunConfig) -> Path:
+def sensor_model_path(run: RunConfig) -> Path:
     """The sensor model file a vision agent on the sensor model flies with."""
     from skydodge.perception.sensor_model.model import shipped_model_name
 
@@ -484,7 +497,7 @@ def summary(done: Run, suite: str, run: RunConfig, results: Path | None) -> dict
     policy = run.agent.policy_path
     sensing = {}
     if run.agent.name == "vision" and run.agent.observer == "sensor-model":
-        model = display_path(_sensor_model_path(run))
+        model = display_path(sensor_model_path(run))
         sensing = {"observer": "sensor-model", "sensor_model": model}
     elif run.agent.name == "vision":
         detector = run.agent.detector or default_detector(run.env)

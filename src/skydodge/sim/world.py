@@ -45,6 +45,17 @@ class ObstacleState:
     range_m: np.ndarray  # (N,) 3-D distance camera → intruder
 
 
+@dataclass(frozen=True)
+class Truth:
+    """What the simulator knows of N encounters' obstacles beyond the ``Avoid-v0`` features:
+    what the sensor model (``perception/sensor_model/``) conditions the chain's answer on."""
+
+    pixels: np.ndarray  # (N,) the obstacle's true pixel count
+    visible: np.ndarray  # (N,) bool: some of it in the image
+    above_horizon: np.ndarray  # (N,) bool: the sky behind it, not the ground
+    kind: np.ndarray  # (N,) int: its class, an index into sim/intruders.KINDS
+
+
 def intruder_track(specs: list[EncounterSpec]) -> IntruderTrack:
     """Batch the intruders of several specs into one closed-form track."""
     weaves = max((len(s.intruder.weave_amplitude_m) for s in specs), default=0)
@@ -279,6 +290,11 @@ class EncounterWorld:
         self.collision[rows] |= separation < self.collision_radius[rows]
 
     # -------------------------------------------------------------- observe
+    def truth(self) -> Truth:
+        """The obstacles' truth as the sensor model reads it (:class:`Truth`)."""
+        above = self.relative[:, 2] < 0.0  # NED: the intruder higher than the ownship
+        return Truth(self.obstacle.pixels, self.obstacle.visible, above, self.track.kind)
+
     def camera_pose(self, rows=slice(None)) -> tuple[np.ndarray, np.ndarray]:
         s = self.ownship.state
         attitude = body_to_world(s.roll[rows], s.pitch[rows], s.yaw[rows])

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 from rich.progress import Progress
 
+from skydodge.eval.metrics import wilson
 from skydodge.perception.motion.data import windows
 from skydodge.perception.obstacle import Candidate
 from skydodge.perception.track_eval import on_target
@@ -93,10 +94,7 @@ def _rate(hits: np.ndarray) -> dict:
     n = len(hits)
     if n == 0:
         return {"n": 0, "rate": None, "ci95": None}
-    p, z = float(np.mean(hits)), 1.96
-    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
-    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return {"n": n, "rate": p, "ci95": [float(centre - half), float(centre + half)]}
+    return {"n": n, "rate": float(np.mean(hits)), "ci95": wilson(int(np.sum(hits)), n)}
 
 
 def score_detectors(

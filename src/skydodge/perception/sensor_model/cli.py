@@ -96,3 +96,106 @@ def fit_command(
         f"wrote {out}: {model.meta['encounters']} encounters, {model.meta['frames']} frames, "
         f"{len(model.clutter_kind)} clutter tracks"
     )
+
+
+@sensor_app.command("check")
+def check_command(
+    suite: Annotated[str, typer.Option(help="The suite both sides flew (a suite file or name).")],
+    json_out: Annotated[Path, typer.Option("--json", help="The comparison (.json).")],
+    pixels: Annotated[
+        Path | None, typer.Option(help="An evaluation's records (.jsonl) of the vision agent.")
+    ] = None,
+    recordings: Annotated[
+        Path | None, typer.Option(help="Or a chain recording of the suite, replayed.")
+    ] = None,
+    sensor_model: Annotated[
+        Path | None, typer.Option(help="The model file (default: the camera's shipped one).")
+    ] = None,
+    camera: Annotated[CameraName | None, typer.Option(help=CAMERA_CONFIG_HELP)] = None,
+    config: Annotated[
+        Path | None, typer.Option(help="TOML file with an [EnvConfig] (camera, airframe …).")
+    ] = None,
+    replicates: Annotated[
+        int, typer.Option(min=1, help="Times the model flies each encounter, other draws each.")
+    ] = 10,
+) -> None:
+    """The same encounters through the sensor model and pixel by pixel: risk ratio, EDR,
+    false tracks and first-track range per class, and whether they agree."""
+    import json
+
+    from rich.table import Table
+
+    from skydodge.config import atomic_write_text
+    from skydodge.envs.avoid import load_env_config
+    from skydodge.eval.runner import resolve_eval_suite, sensor_model_path
+    from skydodge.outputs import check_output_file
+    from skydodge.perception import PerceptionError
+    from skydodge.perception.sensor_model.check import (
+        check_run,
+        compare,
+        model_results,
+        pixel_records,
+        replayed_results,
+    )
+    from skydodge.shipped import display_path
+
+    if (pixels is None) == (recordings is None):
+        raise PerceptionError("give the pixel-level side: --pixels RECORDS or --recordings DIR")
+    check_output_file(json_out, [".json"], [suite, pixels, recordings, sensor_model], "--json")
+    run = check_run(
+        str(sensor_model) if sensor_model else None,
+        load_env_config(config, camera and camera.value),
+    )
+    encounters = resolve_eval_suite(suite, run.env.generator)
+    measured = pixel_records(pixels) if pixels else replayed_results(recordings, encounters)
+    flown = {r.index for r in measured}
+    encounters = encounters.model_copy(
+        update={"encounters": [s for i, s in enumerate(encounters.encounters) if i in flown]}
+    )
+    verdicts = compare(measured, model_results(encounters, run, replicates))
+    table = Table(title=f"pixels vs sensor model on {suite}")
+    for column in (
+        "class",
+        "risk ratio: pixels",
+        "model",
+        "overlap",
+        "EDR: pixels",
+        "model",
+        "FT/h: pixels",
+        "model",
+    ):
+        table.add_column(column)
+    for group, v in verdicts.items():
+        a, b = v["pixels"], v["sensor_model"]
+        table.add_row(
+            group,
+            _ratio(a),
+            _ratio(b),
+            str(v["risk_ratio_intervals_overlap"]),
+            _number(a.get("edr")),
+            _number(b.get("edr")),
+            _number(a.get("false_tracks_per_hour"), 0),
+            _number(b.get("false_tracks_per_hour"), 0),
+        )
+    console.print(table)
+    document = {
+        "suite": suite,
+        "pixels": str(pixels or recordings),
+        "sensor_model": display_path(sensor_model_path(run)),
+        "camera": run.env.camera_preset,
+        "replicates": replicates,
+        "by_group": verdicts,
+    }
+    atomic_write_text(json_out, json.dumps(document, indent=2))
+    console.print(f"wrote {json_out}")
+
+
+def _number(value: float | None, digits: int = 2) -> str:
+    return "—" if value is None else f"{value:.{digits}f}"
+
+
+def _ratio(figures: dict) -> str:
+    interval = figures.get("risk_ratio_ci95")
+    if figures.get("risk_ratio") is None or not interval:
+        return "—"
+    return f"{figures['risk_ratio']:.2f} [{interval[0]:.2f}, {interval[1]:.2f}]"

@@ -8,7 +8,8 @@ reported elsewhere is a *clutter track*. Then, per cell of the model:
   the share without that track on it (a track handed to another, as the tracker's challenger
   may, is lost and a new one acquired); ``acquire``: of the frames without the last frame's
   track kept, with the target in view for at least ``confirm_hits`` frames, the share in which
-  it is tracked (the model tries at once after a loss, as this counts);
+  it is tracked (the model tries at once after a loss, as this counts), counted apart as
+  ``reacquire`` where the obstacle was tracked within ``REACQUIRE_S`` before;
 * ``mean``, ``std``: the estimate's error, feature by feature, over the frames with the
   obstacle tracked (the rates' and the looming's only where the truth has them: the target in
   view in the frame before too); ``rho``: the lag-one correlation of the standardised error
@@ -36,6 +37,7 @@ from skydodge.perception import PerceptionError
 from skydodge.perception.sensor_model.model import (
     AGE_EDGES_S,
     IMAGE_FEATURES,
+    REACQUIRE_S,
     SIZE_EDGES,
     SensorModel,
     age_band,
@@ -68,11 +70,19 @@ def judged(frames: dict[str, np.ndarray], env: EnvConfig) -> dict[str, np.ndarra
     clutter = (estimate[:, 6] > 0.5) & ~tracked
     run = np.zeros(len(tracked), int)
     age = np.zeros(len(tracked), int)
+    untracked = np.zeros(len(tracked), int)  # frames since last tracked, as the model counts
     for t in range(len(tracked)):
         run[t] = run[t - 1] + 1 if t and obstacle.visible[t] else int(obstacle.visible[t])
+        untracked[t] = 0 if tracked[t] else (untracked[t - 1] + 1 if t else 10**9)
         same = t and tracked[t] and tracked[t - 1] and track_id[t] == track_id[t - 1]
         age[t] = age[t - 1] + 1 if same else 0
-    return frames | {"tracked": tracked, "clutter": clutter, "in_view_run": run, "age": age}
+    return frames | {
+        "tracked": tracked,
+        "clutter": clutter,
+        "in_view_run": run,
+        "age": age,
+        "untracked": untracked,
+    }
 
 
 def _shrunk(total: np.ndarray, weight: np.ndarray, pool_axes: tuple[int, ...]) -> np.ndarray:
@@ -113,6 +123,8 @@ def fit(folders: list[Path]) -> SensorModel:
     confirm = TrackerConfig.model_validate(run["tracker"]).confirm_hits
     kinds, bands, ages = len(KINDS), len(SIZE_EDGES) - 1, len(AGE_EDGES_S) - 1
     acquire_n, acquire_k = np.zeros((2, kinds, 2, bands))
+    again_n, again_k = np.zeros((2, kinds, 2, bands))
+    reacquire_frames = round(REACQUIRE_S * env.frame_rate_hz)
     lose_n, lose_k = np.zeros((2, kinds, 2, bands))
     error_n = np.zeros((kinds, ages, bands, IMAGE_FEATURES))
     error_sum, error_square = np.zeros((2, kinds, ages, bands, IMAGE_FEATURES))
@@ -131,8 +143,12 @@ def fit(folders: list[Path]) -> SensorModel:
         before, now = slice(None, -1), slice(1, None)
         kept = tracked[before] & tracked[now] & (track_id[before] == track_id[now])
         ready = ~kept & visible[now] & (frames["in_view_run"][now] >= confirm)
-        np.add.at(acquire_n, (k, ground[now][ready], band[now][ready]), 1)
-        np.add.at(acquire_k, (k, ground[now][ready], band[now][ready]), tracked[now][ready])
+        # As the model decides: before this frame's acquisition, after its loss.
+        recent = frames["untracked"][before] <= reacquire_frames
+        for n, hits, chosen in ((acquire_n, acquire_k, ~recent), (again_n, again_k, recent)):
+            cells = (k, ground[now][ready & chosen], band[now][ready & chosen])
+            np.add.at(n, cells, 1)
+            np.add.at(hits, cells, tracked[now][ready & chosen])
         held = tracked[before] & visible[now]
         np.add.at(lose_n, (k, ground[now][held], band[now][held]), 1)
         np.add.at(lose_k, (k, ground[now][held], band[now][held]), ~kept[held])
@@ -161,6 +177,7 @@ def fit(folders: list[Path]) -> SensorModel:
             bank_kind.append(k)
 
     acquire = _shrunk(acquire_k, acquire_n, (1, 0, 2))
+    reacquire = _shrunk(again_k, again_n, (1, 0, 2))
     lose = _shrunk(lose_k, lose_n, (1, 0, 2))
     mean = _shrunk(error_sum, error_n, (1, 0, 2))
     square = _shrunk(error_square, error_n, (1, 0, 2))
@@ -171,6 +188,7 @@ def fit(folders: list[Path]) -> SensorModel:
     features = np.concatenate(bank) if bank else np.zeros((0, IMAGE_FEATURES))
     return SensorModel(
         acquire=np.ascontiguousarray(acquire),
+        reacquire=np.ascontiguousarray(reacquire),
         lose=np.ascontiguousarray(lose),
         mean=np.ascontiguousarray(mean),
         std=np.ascontiguousarray(std),
@@ -193,6 +211,7 @@ def fit(folders: list[Path]) -> SensorModel:
             "frames": int(sum(len(e["time_s"]) for e in encounters)),
             "frames_per_cell": {
                 "acquire": acquire_n.astype(int).tolist(),
+                "reacquire": again_n.astype(int).tolist(),
                 "lose": lose_n.astype(int).tolist(),
             },
         },

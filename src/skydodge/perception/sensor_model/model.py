@@ -11,9 +11,12 @@ true pixel count lies in band ``b`` (:data:`SIZE_EDGES`) and whose track is ``a`
 
 Track life
     Not tracked → tracked with probability ``acquire[k, g, b]`` a frame, once the target has
-    been in view for the tracker's ``confirm_hits`` frames (it confirms no sooner); tracked →
-    not tracked with ``lose[k, g, b]`` a frame, and at once when the target leaves the image.
-    Each acquisition is a new track, with a new id.
+    been in view for the tracker's ``confirm_hits`` frames (it confirms no sooner), or with
+    ``reacquire[k, g, b]`` within :data:`REACQUIRE_S` of having been tracked (a target just
+    seen is found again far sooner than one never seen: the detector's misses come in runs,
+    and the tracker coasts through them); tracked → not tracked with ``lose[k, g, b]`` a
+    frame, and at once when the target leaves the image. Each acquisition is a new track,
+    with a new id.
 Estimate
     While tracked, each of the six image features ``f`` — ``ū, v̄, Õ, dū/dt, dv̄/dt`` and the
     looming rate — is the truth plus ``mean[k, a, b, f] + std[k, a, b, f] · z_f``, where
@@ -55,15 +58,35 @@ from skydodge.config import atomic_write_bytes, read_npz_arrays
 from skydodge.envs.avoid import RATE_LIMIT, STATE_FEATURES, EnvConfig
 from skydodge.errors import SkydodgeError
 from skydodge.perception import PerceptionError
-from skydodge.pipeline import Truth
+from skydodge.sim.world import Truth
 
 FORMAT = "skydodge-sensor-model/1"
-SIZE_EDGES = (0.0, 1.0, 4.0, 10.0, 30.0, 100.0, 300.0, 1000.0, np.inf)  # true pixels, banded
+# The target's true pixel count (its projected area), banded. Finely below a pixel: the chain
+# finds a bird of 0.2–1 px against the sky (the optics spread it over several pixels, and the
+# motion gives it away), and when it does so decides the whole encounter.
+SIZE_EDGES = (
+    0.0,
+    0.05,
+    0.1,
+    0.2,
+    0.4,
+    0.7,
+    1.0,
+    2.0,
+    4.0,
+    10.0,
+    30.0,
+    100.0,
+    300.0,
+    1000.0,
+    np.inf,
+)
 AGE_EDGES_S = (0.0, 1.0, 3.0, np.inf)  # the track's age, banded
+REACQUIRE_S = 2.0  # how long after a track ends the target counts as just seen
 BACKGROUNDS = ("sky", "ground")
 IMAGE_FEATURES = 6  # ū, v̄, Õ, dū/dt, dv̄/dt, looming: the features the chain estimates
 VISIBLE = STATE_FEATURES.index("visible")
-TABLES = ("acquire", "lose", "mean", "std", "rho", "clutter_rate")
+TABLES = ("acquire", "reacquire", "lose", "mean", "std", "rho", "clutter_rate")
 BANK = ("clutter_features", "clutter_start", "clutter_kind")
 
 
@@ -93,12 +116,14 @@ def uniform(seeds: np.ndarray, frame: int, purpose: int) -> np.ndarray:
 
 
 def normal(seeds: np.ndarray, frame: int, purpose: int, count: int) -> np.ndarray:
-    """(N, count) standard normals (Box–Muller on :func:`uniform` pairs)."""
+    """(N, count) standard normals: Box–Muller, two from each pair of :func:`uniform` draws
+    (purposes ``purpose`` to ``purpose + count``, rounded up to even)."""
     columns = []
-    for j in range(count):
-        radius = np.sqrt(-2.0 * np.log(uniform(seeds, frame, purpose + 2 * j)))
-        columns.append(radius * np.cos(2 * np.pi * uniform(seeds, frame, purpose + 2 * j + 1)))
-    return np.column_stack(columns)
+    for j in range(0, count, 2):
+        radius = np.sqrt(-2.0 * np.log(uniform(seeds, frame, purpose + j)))
+        angle = 2 * np.pi * uniform(seeds, frame, purpose + j + 1)
+        columns += [radius * np.cos(angle), radius * np.sin(angle)]
+    return np.column_stack(columns[:count])
 
 
 @dataclass(frozen=True)
@@ -106,6 +131,7 @@ class SensorModel:
     """The fitted tables (module docstring) and where they came from."""
 
     acquire: np.ndarray  # (K, 2, B) per frame
+    reacquire: np.ndarray  # (K, 2, B) per frame, within REACQUIRE_S of the last track
     lose: np.ndarray  # (K, 2, B) per frame
     mean: np.ndarray  # (K, A, B, 6) the estimate's error
     std: np.ndarray  # (K, A, B, 6)
@@ -171,7 +197,7 @@ class SensorObserver:
     """The vision agent's observer on the sensor model: the truth in, the chain's observation
     out (module docstring), for N encounters at once."""
 
-    reads_frames = False  # it reads the truth (pipeline.Truth) instead
+    reads_frames = False  # it reads the truth (sim/world.Truth) instead
 
     def __init__(self, model: SensorModel, frame_rate_hz: float) -> None:
         if abs(model.meta["frame_rate_hz"] - frame_rate_hz) > 1e-9:
@@ -182,6 +208,7 @@ class SensorObserver:
         self.model = model
         self.dt = 1.0 / frame_rate_hz
         self.confirm_frames = int(model.meta["confirm_hits"])
+        self.reacquire_frames = round(REACQUIRE_S * frame_rate_hz)
         lengths = np.diff(model.clutter_start)
         self._bank = [np.flatnonzero(model.clutter_kind == k) for k in range(len(model.rho))]
         self._lengths = lengths
@@ -194,6 +221,7 @@ class SensorObserver:
         self.frame = 0
         self.tracked = np.zeros(num, bool)
         self.age = np.zeros(num, int)  # frames since the track's acquisition
+        self.untracked = np.full(num, 10**9)  # frames since the obstacle was last tracked
         self.in_view_run = np.zeros(num, int)  # frames the target has been in view
         self.z = np.zeros((num, IMAGE_FEATURES))
         self.clutter = np.full(num, -1)  # the clutter track replayed, −1 for none
@@ -214,12 +242,17 @@ class SensorObserver:
         # Track life: lost, or acquired once the target has been in view long enough.
         lost = uniform(seeds, frame, 0) < model.lose[kind, ground, band]
         self.tracked &= truth.visible & ~lost
+        recent = self.untracked <= self.reacquire_frames
+        chance = np.where(
+            recent, model.reacquire[kind, ground, band], model.acquire[kind, ground, band]
+        )
         acquired = (
             ~self.tracked
             & (self.in_view_run >= self.confirm_frames)
-            & (uniform(seeds, frame, 1) < model.acquire[kind, ground, band])
+            & (uniform(seeds, frame, 1) < chance)
         )
         self.tracked |= acquired
+        self.untracked = np.where(self.tracked, 0, self.untracked + 1)
         self.age = np.where(acquired, 0, self.age + 1)
 
         # The estimate's error: an AR(1) process per feature, fresh at each acquisition.
