@@ -345,6 +345,30 @@ def bench_cockpit(
     report_figures(run_cockpit_benchmark(seconds), "skydodge bench cockpit", json_out)
 
 
+@bench_app.command("safety")
+def bench_safety(
+    json_out: Annotated[Path | None, typer.Option("--json", help="Write the figures here.")] = None,
+    camera: Annotated[
+        CameraName | None, typer.Option(help="Camera preset (default daa-half). " + CAMERA_HELP)
+    ] = None,
+    encounters: Annotated[
+        int, typer.Option(min=100, help="Monte Carlo encounters for the sensor model's runs.")
+    ] = 8000,
+    chunk: Annotated[int, typer.Option(min=1, help="Encounters flown together in a batch.")] = 2000,
+    pixel_encounters: Annotated[
+        int, typer.Option(min=1, help="Encounters flown pixel by pixel (the peer).")
+    ] = 2,
+    ray: Annotated[bool, typer.Option(help="Also on a local Ray instance.")] = False,
+) -> None:
+    """Encounters/s of the safety evaluation: the vision agent on the sensor model (1 and all
+    workers, and Ray), pixel by pixel, and the oracle, in one run."""
+    from skydodge.bench.safety import run_safety_benchmark
+
+    preset = camera.value if camera else "daa-half"
+    results = run_safety_benchmark(preset, encounters, chunk, pixel_encounters, ray)
+    report_figures(results, "skydodge bench safety", json_out)
+
+
 @bench_app.command("pipeline")
 def bench_pipeline(
     json_out: Annotated[Path | None, typer.Option("--json", help="Write the figures here.")] = None,
