@@ -185,3 +185,20 @@ def test_no_equipped_nmac_still_has_an_upper_bound_on_the_risk_ratio():
     is the exact binomial bound, 1 − 0.025^(1/12) = 0.264, over the unequipped rate of 1."""
     lo, hi = bootstrap_ratio(np.zeros(12, bool), np.ones(12, bool))
     assert lo == 0.0 and hi == pytest.approx(1 - 0.025 ** (1 / 12))
+
+
+def test_a_large_sample_is_bootstrapped_by_its_counts_to_the_same_interval():
+    from skydodge.eval.metrics import MULTINOMIAL_ABOVE, bootstrap_ratio
+
+    rng = np.random.default_rng(3)
+    n = MULTINOMIAL_ABOVE - 1  # the largest sample still drawn index by index
+    unequipped = rng.random(n) < 0.3
+    equipped = unequipped & (rng.random(n) < 0.1) | (~unequipped & (rng.random(n) < 0.002))
+    by_index = bootstrap_ratio(equipped, unequipped)
+    doubled = bootstrap_ratio(np.tile(equipped, 2), np.tile(unequipped, 2))  # by counts
+    ratio = equipped.sum() / unequipped.sum()
+    assert by_index[0] < ratio < by_index[1]
+    # Twice the sample: the interval narrows by about √2 about the same ratio.
+    width, half = by_index[1] - by_index[0], doubled[1] - doubled[0]
+    assert width / half == pytest.approx(np.sqrt(2), rel=0.15)
+    assert doubled[0] < ratio < doubled[1]

@@ -228,3 +228,28 @@ def test_the_sensor_model_stands_in_for_the_detector_not_beside_it():
         AgentSpec(name="vision", observer="sensor-model", detector="models/detector_cnn.onnx")
     with pytest.raises(ValueError, match="only agent 'vision'"):
         AgentSpec(name="oracle", observer="sensor-model")
+
+
+def test_block_suites_resume_block_by_block_and_refuse_another_run(tmp_path, monkeypatch):
+    from skydodge.eval import EvalError, blocks
+
+    monkeypatch.setattr(blocks, "BLOCK", 5)
+    synthetic_model(acquire=0.3, std=0.003).save(tmp_path / "m.npz")
+    spec = AgentSpec(name="vision", observer="sensor-model", sensor_model=str(tmp_path / "m.npz"))
+    run = RunConfig(agent=spec, env=ENV, chunk=3)
+    first = blocks.run_blocks(12, 4, run, tmp_path / "run")
+    assert [r.index for r in first.results] == list(range(12)) and first.flown == 12
+    assert sorted(p.name for p in (tmp_path / "run").glob("block-*")) == [
+        "block-00000.jsonl",
+        "block-00001.jsonl",
+        "block-00002.jsonl",
+    ]
+    (tmp_path / "run" / "block-00001.jsonl").unlink()  # as if its worker had been killed
+    again = blocks.run_blocks(12, 4, run, tmp_path / "run")
+    assert again.flown == 5 and again.results == first.results
+    # Block b is the suite drawn from (seed, b): its own encounters, whatever else is flown.
+    assert blocks.block_suite(4, 1, 5, ENV.generator).encounters[0].name.startswith("mcb-4-00001")
+    with pytest.raises(EvalError, match="another run"):
+        blocks.run_blocks(12, 5, run, tmp_path / "run")
+    with pytest.raises(EvalError, match="mcb:N:SEED"):
+        blocks.parse("mcb:0:1")

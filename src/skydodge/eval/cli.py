@@ -48,7 +48,9 @@ def eval_command(
         typer.Option(
             help="Shipped suite, suite file, or mc:N[:SEED] (N Monte Carlo encounters, half "
             "colliding, every intruder type; seed 9001 unless given; drawn by the --config's "
-            "[generator], so a JSBSim run's ownship flies its airframe's speed)."
+            "[generator], so a JSBSim run's ownship flies its airframe's speed), or mcb:N:SEED "
+            "(the same drawn in blocks of 10,000 by the workers, for runs of up to 10 million: "
+            "records in a folder beside --json, block by block)."
         ),
     ],
     agent: Annotated[AgentChoice, typer.Option(help="Who flies.")],
@@ -95,6 +97,13 @@ def eval_command(
     workers: Annotated[
         int | None, typer.Option(min=1, help="Processes (local) or CPUs (Ray); default: all.")
     ] = None,
+    address: Annotated[
+        str | None,
+        typer.Option(
+            help="Ray: the address of a running cluster to join (ray start --head prints it); "
+            "default RAY_ADDRESS, else a local Ray instance of --workers CPUs."
+        ),
+    ] = None,
     chunk: Annotated[int, typer.Option(min=1, help="Encounters flown together in a batch.")] = 100,
     count: Annotated[
         int | None,
@@ -123,9 +132,10 @@ def eval_command(
     """
     from skydodge.config import load_toml, validate
     from skydodge.envs.avoid import load_env_config
+    from skydodge.eval import EvalError, blocks
     from skydodge.eval.runner import RunConfig, first_encounters, resolve_eval_suite, run_suite
     from skydodge.eval.runner import summary as eval_summary
-    from skydodge.outputs import check_output_file
+    from skydodge.outputs import check_output_file, check_output_folder
     from skydodge.perception.tracker import TrackerConfig
 
     inputs = [suite, config, tracker, policy, detector, sensor_model]
@@ -148,6 +158,23 @@ def eval_command(
         },
         "command-line options",
     )
+    if address and backend != BackendChoice.RAY:
+        raise EvalError("--address names a Ray cluster: pass --backend ray with it")
+    if (block_suite := blocks.parse(suite)) is not None:
+        if count is not None:
+            raise EvalError("--count is for suites drawn whole; an mcb suite is its N")
+        folder = check_output_folder(json_out.with_suffix(".blocks"), inputs, "the records")
+        done = blocks.run_blocks(
+            *block_suite,
+            run,
+            folder,
+            backend=backend.value,
+            workers=workers or os.cpu_count() or 1,
+            address=address,
+            progress=True,
+        )
+        _report(eval_summary(done, suite, run, folder), f"{agent.value} on {suite}", json_out)
+        return
     whole = resolve_eval_suite(suite, run.env.generator)
     encounters = first_encounters(whole, count)
     if len(encounters) < len(whole):
@@ -161,14 +188,19 @@ def eval_command(
         workers=workers or os.cpu_count() or 1,
         fresh=fresh,
         progress=True,
+        address=address,
     )
     for notice in done.notices:
         console.print(f"[yellow]note:[/] {notice}")
-    figures = eval_summary(done, suite, run, records)
-    table = Table(title=f"{agent.value} on {suite}", show_header=False)
+    _report(eval_summary(done, suite, run, records), f"{agent.value} on {suite}", json_out)
+
+
+def _report(figures: dict, title: str, json_out: Path) -> None:
+    """The figures as a table, and into ``json_out``."""
+    table = Table(title=title, show_header=False)
     for key, value in figures.items():
         if not isinstance(value, dict):
             table.add_row(key, f"{value:.4g}" if isinstance(value, float) else str(value))
     console.print(table)
     atomic_write_text(json_out, json.dumps(figures, indent=2))
-    console.print(f"wrote {json_out} and {records}")
+    console.print(f"wrote {json_out} and {figures['results']}")

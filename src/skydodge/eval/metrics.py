@@ -63,6 +63,7 @@ from skydodge.config import StrictModel
 EDR_TRACK_S = 3.0  # how long an encounter must be tracked before the alert range
 BOOTSTRAP_RESAMPLES = 2000
 BOOTSTRAP_SEED = 95
+MULTINOMIAL_ABOVE = 20_000  # encounters above which the bootstrap resamples counts
 
 Outcome = Literal["goal", "clear", "nmac", "collision"]
 
@@ -134,16 +135,25 @@ def bootstrap_ratio(
     seed: int = BOOTSTRAP_SEED,
 ) -> list[float] | None:
     """The 95% percentile-bootstrap interval of :func:`ratio` (module docstring); None without
-    an unequipped event to divide by."""
+    an unequipped event to divide by. A resample's ratio depends only on how many of each kind
+    of encounter it drew (NMAC or not, equipped and unequipped), so above
+    :data:`MULTINOMIAL_ABOVE` encounters the resamples are drawn as those four counts, from
+    the multinomial that drawing encounters with replacement is: the same distribution, without
+    a million indices a resample."""
     count = len(equipped)
     if not count or not unequipped.sum():
         return None
     if not equipped.sum():  # the bootstrap cannot see above zero (module docstring)
         return [0.0, float((1.0 - 0.025 ** (1.0 / count)) / unequipped.mean())]
     rng = np.random.default_rng(seed)
-    draws = rng.integers(0, count, size=(resamples, count))
-    below = unequipped[draws].sum(axis=1)
-    ratios = equipped[draws].sum(axis=1) / np.maximum(below, 1)
+    if count <= MULTINOMIAL_ABOVE:
+        draws = rng.integers(0, count, size=(resamples, count))
+        above, below = equipped[draws].sum(axis=1), unequipped[draws].sum(axis=1)
+    else:  # the same resampling, by the counts of its four kinds of encounter (docstring)
+        cells = np.bincount(2 * equipped.astype(int) + unequipped.astype(int), minlength=4)
+        drawn = rng.multinomial(count, cells / count, size=resamples)
+        above, below = drawn[:, 2] + drawn[:, 3], drawn[:, 1] + drawn[:, 3]
+    ratios = above / np.maximum(below, 1)
     ratios = ratios[below > 0]  # a resample without a colliding encounter has no ratio
     return [float(np.percentile(ratios, 2.5)), float(np.percentile(ratios, 97.5))]
 

@@ -371,9 +371,9 @@ def run_local(tasks: list[Task], workers: int) -> Iterator[list[dict]]:
             yield future.result()
 
 
-def run_ray(tasks: list[Task], workers: int) -> Iterator[list[dict]]:
-    """Chunks as Ray tasks: on the cluster at ``RAY_ADDRESS`` if set, else on a local Ray
-    instance of ``workers`` CPUs (started here and shut down after)."""
+def run_ray(tasks: list[Task], workers: int, address: str | None = None) -> Iterator[list[dict]]:
+    """Chunks as Ray tasks: on the cluster at ``address`` (or ``RAY_ADDRESS``) if given, else
+    on a local Ray instance of ``workers`` CPUs (started here and shut down after)."""
     try:
         import ray
     except ImportError:
@@ -381,8 +381,8 @@ def run_ray(tasks: list[Task], workers: int) -> Iterator[list[dict]]:
             "the Ray backend needs Ray: pip install 'skydodge[ray]' (or --backend local)"
         ) from None
     started = not ray.is_initialized()
-    if started and os.environ.get("RAY_ADDRESS"):
-        ray.init()
+    if started and (address or os.environ.get("RAY_ADDRESS")):
+        ray.init(address=address, log_to_driver=False)
     elif started:
         # A busy 2-core machine can take longer than Ray's default to register the raylet.
         os.environ.setdefault("RAY_raylet_start_wait_time_s", "120")
@@ -413,10 +413,11 @@ def run_suite(
     workers: int = 1,
     fresh: bool = False,
     progress: bool = False,
+    address: str | None = None,
 ) -> Run:
     """Fly ``run.agent`` over ``suite`` (module docstring). With ``results`` the records go to
     that JSON-lines file as they come, and a file left by an interrupted run is resumed
-    (``fresh`` starts it over)."""
+    (``fresh`` starts it over). ``address``: the Ray cluster to join (backend ``ray``)."""
     if backend not in BACKENDS:
         raise EvalError(f"unknown backend {backend!r}: not one of {', '.join(BACKENDS)}")
     if workers < 1:
@@ -452,7 +453,10 @@ def run_suite(
         label = f"{run.agent.name} on {suite.name}"
         bar_task = bar.add_task(label, total=count, completed=len(done))
         try:
-            for lines in BACKENDS[backend](tasks, workers):
+            source = (
+                run_ray(tasks, workers, address) if backend == "ray" else run_local(tasks, workers)
+            )
+            for lines in source:
                 new = [line for line in lines if line["result"]["index"] not in done]
                 if results is not None:
                     append_lines(results, new)
