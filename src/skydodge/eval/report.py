@@ -64,6 +64,7 @@ def write_report(results: Path, out: Path) -> list[Path]:
     builders = {
         "detector": detector_section,
         "motion": motion_section,
+        "sensor": sensor_section,
         "tracking": tracking_section,
         "learning": learning_section,
         "safety": safety_section,
@@ -290,6 +291,76 @@ def _pd_cell(rate: dict) -> str:
     return f"{rate['rate']:.3f} ({rate['n']})"
 
 
+SENSOR_HEADER = [
+    "check",
+    "class",
+    "encounters: pixels / model",
+    "risk ratio, pixels",
+    "risk ratio, model",
+    "overlap",
+    "EDR, pixels (encounters)",
+    "EDR, model",
+    "induced NMACs: pixels / model",
+    "false tracks / h: pixels / model",
+    "first track, median: pixels / model",
+]
+
+
+def sensor_section(results: Path, out: Path) -> Section:
+    """The sensor model against the pixels (``skydodge sensor check``): per check and class,
+    both sides' figures and whether they agree."""
+    files = sorted((results / "sensor").glob("check_*.json"))
+    title = "Sensor model against the pixels"
+    if not files:
+        return missing(
+            title,
+            "skydodge sensor check --suite SUITE --pixels RECORDS.jsonl --camera daa-half "
+            f"--json {results / 'sensor' / 'check_SUITE.json'}",
+        )
+    rows = []
+    for path in files:
+        payload = load_json(path)
+        with reading([path], "a `skydodge sensor check` result"):
+            require(payload, "by_group", "replicates")
+            for group, verdict in payload["by_group"].items():
+                if group == "all" and len(payload["by_group"]) == 2:
+                    continue  # one class: its row says it all
+                a, b = verdict["pixels"], verdict["sensor_model"]
+                rows.append(
+                    [
+                        f"`{path.stem.removeprefix('check_')}`",
+                        group,
+                        f"{a['encounters']} / {b['encounters']}",
+                        _ratio_cell(a),
+                        _ratio_cell(b),
+                        {True: "yes", False: "no"}.get(
+                            verdict["risk_ratio_intervals_overlap"], NONE
+                        ),
+                        _edr_cell(a),
+                        fmt(b.get("edr"), "num"),
+                        f"{fmt(a.get('induced_nmac_rate'), 'pct')} / "
+                        f"{fmt(b.get('induced_nmac_rate'), 'pct')}",
+                        f"{fmt(a.get('false_tracks_per_hour'), 'num')} / "
+                        f"{fmt(b.get('false_tracks_per_hour'), 'num')}",
+                        f"{fmt(a.get('first_detection_range_median_m'), 'm')} / "
+                        f"{fmt(b.get('first_detection_range_median_m'), 'm')}",
+                    ]
+                )
+    return Section(title, markdown_table(SENSOR_HEADER, rows), files)
+
+
+def _ratio_cell(figures: dict) -> str:
+    interval = figures.get("risk_ratio_ci95")
+    ci = f" [{interval[0]:.2f}, {interval[1]:.2f}]" if interval else ""
+    return fmt(figures.get("risk_ratio"), "ratio") + ci
+
+
+def _edr_cell(figures: dict) -> str:
+    interval = figures.get("edr_ci95")
+    ci = f" [{interval[0]:.2f}, {interval[1]:.2f}]" if interval else ""
+    return f"{fmt(figures.get('edr'), 'num')}{ci} ({figures.get('edr_encounters', NONE)})"
+
+
 def tracking_section(results: Path, out: Path) -> Section:
     """One row per tracking configuration (the file stem), then one per intruder kind."""
     files = sorted((results / "tracking").glob("*.json"))
@@ -440,10 +511,10 @@ def safety_section(results: Path, out: Path) -> Section:
 
 
 def agent_label(summary: dict) -> str:
-    """The agent of a summary, with the vision agent's detector where the summary names one
-    (two vision agents on one suite differ by it)."""
-    detector = summary.get("detector")
-    return f"{summary['agent']} ({Path(detector).stem})" if detector else str(summary["agent"])
+    """The agent of a summary, with the vision agent's detector or sensor model where the
+    summary names one (two vision agents on one suite differ by it)."""
+    sensing = summary.get("detector") or summary.get("sensor_model")
+    return f"{summary['agent']} ({Path(sensing).stem})" if sensing else str(summary["agent"])
 
 
 def refresh_figures(results: Path) -> list[Path]:
