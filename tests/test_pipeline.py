@@ -87,3 +87,16 @@ def test_the_vision_agent_flies_from_the_camera_through_detector_and_tracker():
     assert set(lines[0]["timing_ms"]) >= {"detector", "tracker", "policy", "render"}
     with pytest.raises(ConfigError, match="only agent 'vision'"):
         validate(AgentSpec, {"name": "oracle", "detector": "x.onnx"}, "options")
+
+
+def test_the_vision_agent_can_fly_the_geometric_rule_which_judges_for_itself():
+    from skydodge.control.engage import EngagedPolicy
+    from skydodge.control.pilots import ScriptedPilot
+
+    spec = AgentSpec(name="vision", policy="geometric", observer="sensor-model")
+    assert spec.policy_path is None  # code, not a file
+    agent = make_agent(spec, EnvConfig().with_camera("daa-half"))
+    assert isinstance(agent.policy.policy, ScriptedPilot)  # no collision-course wrapper
+    assert not isinstance(agent.policy.policy, EngagedPolicy)
+    with pytest.raises(ValueError, match="policy 'geometric' is for agent 'vision'"):
+        AgentSpec(name="oracle", policy="geometric")

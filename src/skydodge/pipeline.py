@@ -29,8 +29,10 @@ for a collision course, whether its policy has taken over. The agents:
 ``oracle`` and ``vision`` take any policy file in place of the shipped one, and both fly their
 mission until the obstacle they observe is on a collision course, then hand over to the policy
 (``control/engage.py``): the policy knows how to avoid, the airman's rule of constant bearing
-and decreasing range tells when. ``sb3`` flies its policy from the first frame, as it was
-trained, and so does ``policy``.
+and decreasing range tells when. ``vision`` also takes ``policy = "geometric"``: the geometric
+rule flown on what the camera sees, judging the collision course itself (it passes behind a
+crossing obstacle where the shipped policy turns away from it). ``sb3`` flies its policy from
+the first frame, as it was trained, and so does ``policy``.
 
 An agent is built for the env it flies in (:func:`make_agent` takes the run's
 :class:`~skydodge.envs.avoid.EnvConfig`): the vision agent's tracker reads the frames with the
@@ -215,10 +217,14 @@ class VisionAgent:
     would turn for clutter. It also keeps the policy from the observation of "nothing seen
     yet" (no obstacle, at the image centre), a state no policy met in training."""
 
-    def __init__(self, observer: Observer, policy: Policy, frame_rate_hz: float) -> None:
+    def __init__(
+        self, observer: Observer, policy: Policy, frame_rate_hz: float, judged: bool = True
+    ) -> None:
+        """``judged=False``: ``policy`` judges the collision course itself (the geometric
+        rule) and flies from the first frame."""
         self.observer = observer
         self.needs_frames = observer.reads_frames  # False: the sensor model, reading the truth
-        self.policy = StateAgent(EngagedPolicy(policy, frame_rate_hz))
+        self.policy = StateAgent(EngagedPolicy(policy, frame_rate_hz) if judged else policy)
         self.estimate: np.ndarray | None = None  # the last frame's observation (N, 9): what
         # the policy was shown, kept for the recordings the sensor model is fitted to
 
@@ -406,11 +412,16 @@ class AgentSpec(StrictModel):
             raise ValueError("a sensor model file is for --observer sensor-model")
         if self.name in ("geometric", "pilot", "none") and self.policy is not None:
             raise ValueError(f"agent {self.name!r} flies no policy file (got {self.policy!r})")
+        if self.policy == "geometric" and self.name != "vision":
+            raise ValueError("policy 'geometric' is for agent 'vision'; agent 'geometric' is it")
         return self
 
     @property
     def policy_path(self) -> Path | None:
-        """The policy file this agent flies: the given one, or the shipped RBF actor–critic."""
+        """The policy file this agent flies: the given one, or the shipped RBF actor–critic
+        (None for the geometric rule, which is code)."""
+        if self.policy == "geometric":
+            return None
         if self.policy is not None:
             return Path(self.policy)
         return shipped(POLICY) if self.name in ("vision", "oracle") else None
@@ -435,18 +446,22 @@ def make_agent(
         return StateAgent(geometric_rule(rate))
     if spec.name == "pilot":
         return PilotAgent(rate)
-    policy = load_policy(str(spec.policy_path), rate)
+    if spec.name == "vision" and spec.policy == "geometric":
+        policy, judged = geometric_rule(rate), False
+    else:
+        policy, judged = load_policy(str(spec.policy_path), rate), True
     if threads and "torch" in sys.modules:  # an SB3 policy (or a PyTorch detector) loaded it
         sys.modules["torch"].set_num_threads(threads)
     if spec.name == "vision" and spec.observer == "sensor-model":
         from skydodge.perception.sensor_model.model import SensorObserver, load_for_env
 
-        return VisionAgent(SensorObserver(load_for_env(spec.sensor_model, env), rate), policy, rate)
+        observer = SensorObserver(load_for_env(spec.sensor_model, env), rate)
+        return VisionAgent(observer, policy, rate, judged)
     if spec.name == "vision":
         observer = CameraObserver(
             make_detector(spec.detector, env, threads), env, tracker or TrackerConfig(), imu
         )
-        return VisionAgent(observer, policy, rate)
+        return VisionAgent(observer, policy, rate, judged)
     return StateAgent(EngagedPolicy(policy, rate) if spec.name == "oracle" else policy)
 
 

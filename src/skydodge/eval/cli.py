@@ -63,7 +63,8 @@ def eval_command(
     policy: Annotated[
         str | None,
         typer.Option(
-            help="Policy file for vision, oracle (default: the shipped one), sb3 or policy."
+            help="Policy file for vision, oracle (default: the shipped one), sb3 or policy; "
+            "for vision also 'geometric' (the geometric rule on what the camera sees)."
         ),
     ] = None,
     detector: Annotated[

@@ -509,7 +509,7 @@ def summary(done: Run, suite: str, run: RunConfig, results: Path | None) -> dict
     return {
         "suite": suite,
         "agent": run.agent.name,
-        "policy": display_path(policy) if policy else None,
+        "policy": display_path(policy) if policy else run.agent.policy,
         "camera": run.env.camera_preset,
         **sensing,
         "results": str(results) if results is not None else None,
