@@ -118,7 +118,16 @@ def learning_summary(ppo_median: float) -> dict:
 def results(tmp_path):
     """A results folder with every part."""
     root = tmp_path / "results"
-    for part in ("detector", "motion", "tracking", "learning", "safety", "sight", "bench"):
+    for part in (
+        "detector",
+        "motion",
+        "sensor",
+        "tracking",
+        "learning",
+        "safety",
+        "sight",
+        "bench",
+    ):
         (root / part).mkdir(parents=True)
     detectors = [detector_result("cnn", 0.6), detector_result("tophat", 0.3)]
     (root / "detector" / "all.json").write_text(json.dumps(detectors))
@@ -130,6 +139,15 @@ def results(tmp_path):
         "motion": {"at_0.5": point},
     }
     (root / "motion" / "test.json").write_text(json.dumps(motion))
+    side = {"encounters": 30, "risk_ratio": 0.1, "risk_ratio_ci95": [0.0, 0.23], "edr": 0.58}
+    side |= {"edr_ci95": [0.32, 0.81], "edr_encounters": 12, "induced_nmac_rate": 0.03}
+    side |= {"false_tracks_per_hour": 40.0, "first_detection_range_median_m": 1409.2}
+    model = side | {"encounters": 600, "risk_ratio": 0.2, "risk_ratio_ci95": [0.16, 0.23]}
+    model |= {"edr": 0.7, "induced_nmac_rate": 0.12, "false_tracks_per_hour": 61.0}
+    model |= {"first_detection_range_median_m": 1377.6}
+    verdict = {"pixels": side, "sensor_model": model, "risk_ratio_intervals_overlap": True}
+    check = {"replicates": 20, "by_group": {"all": verdict, "fixed_wing": verdict}}
+    (root / "sensor" / "check_heldout.json").write_text(json.dumps(check))
     tracking = {"method": "cnn", "suite": "tracking", "track_held": 0.875, "pred_rmse_px": 1.234}
     tracking |= {"pred_err_median_px": 0.5, "pred_rmse_hold_px": 2.5, "pred_rmse_drop30_px": 1.75}
     tracking |= {"ttc_rel_err_median": 0.2, "false_tracks_per_min": 0.5}
@@ -161,6 +179,11 @@ def test_the_report_holds_every_table_with_its_numbers(results, tmp_path):
     assert "| cnn, bird | tracking | 50.0% | 9.00 |" in text  # each intruder kind's figures
     motion_row = "| seed 303, 40 (daa) | motion | at 0.5 | 0.90 | 0.01 | 0.625 (40) | 0.625 (40) |"
     assert motion_row in text
+    sensor_row = (
+        "| `heldout` | fixed_wing | 30 / 600 | 0.100 [0.00, 0.23] | 0.200 [0.16, 0.23] | yes "
+        "| 0.58 [0.32, 0.81] (12) | 0.70 | 3.0% / 12.0% | 40.00 / 61.00 | 1409 / 1378 |"
+    )
+    assert sensor_row in text  # one class: no separate row for all of them
     assert "| rbf-ac | 20,000, 20,000, 20,000 | 20,000 | 2.00 | 95% | 97% |" in text
     assert "Non-learning references on the evaluation suite: unequipped 0.0%" in text
     assert "### Suite `mc:20`" in text
@@ -212,8 +235,8 @@ def test_figures_are_png_files_and_the_html_page_embeds_them(results, tmp_path):
     assert (out / "learning_curves.png").read_bytes() == PNG + b"stand-in"  # copied as is
     page = (out / "report.html").read_text()
     assert page.startswith("<!DOCTYPE html>") and "<style>" in page
-    assert page.count("<table") == 8  # detector, motion, tracking, learning, safety, by class,
-    # sight, bench
+    assert page.count("<table") == 9  # detector, motion, sensor, tracking, learning, safety,
+    # by class, sight, bench
     assert 'src="detector_curves.png"' in page and 'src="learning_curves.png"' in page
 
 
@@ -232,7 +255,8 @@ def test_a_missing_part_says_which_command_measures_it(tmp_path):
     results.mkdir()
     write_report(results, tmp_path / "out")
     text = (tmp_path / "out" / "report.md").read_text()
-    assert text.count("Not measured yet") == 7
+    assert text.count("Not measured yet") == 8
+    assert "skydodge sensor check --suite SUITE --pixels RECORDS.jsonl" in text
     assert "skydodge detector motion score --weights models/detector_motion.onnx" in text
     assert f"skydodge track eval --method cnn --json {results / 'tracking' / 'cnn.json'}" in text
     assert f"skydodge eval --suite mc:1000 --agent vision --json {results / 'safety'}" in text
