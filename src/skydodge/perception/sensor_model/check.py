@@ -181,7 +181,8 @@ def compare(pixels: list[EncounterResult], model: list[EncounterResult]) -> dict
     return verdicts
 
 
-def check_run(model: str | None, env) -> RunConfig:
-    """The vision agent on the sensor model ``model`` (None: the camera's shipped one)."""
-    spec = AgentSpec(name="vision", observer="sensor-model", sensor_model=model)
+def check_run(model: str | None, env, policy: str | None = None) -> RunConfig:
+    """The vision agent flying ``policy`` (None: the shipped one) on the sensor model ``model``
+    (None: the camera's shipped one)."""
+    spec = AgentSpec(name="vision", policy=policy, observer="sensor-model", sensor_model=model)
     return RunConfig(agent=spec, env=env, chunk=1000)

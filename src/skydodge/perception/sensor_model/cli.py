@@ -118,6 +118,12 @@ def check_command(
     replicates: Annotated[
         int, typer.Option(min=1, help="Times the model flies each encounter, other draws each.")
     ] = 10,
+    policy: Annotated[
+        str | None,
+        typer.Option(
+            help="The policy the pixel side flew (a file, or geometric; default: shipped)."
+        ),
+    ] = None,
 ) -> None:
     """The same encounters through the sensor model and pixel by pixel: risk ratio, EDR,
     false tracks and first-track range per class, and whether they agree."""
@@ -145,6 +151,7 @@ def check_command(
     run = check_run(
         str(sensor_model) if sensor_model else None,
         load_env_config(config, camera and camera.value),
+        policy,
     )
     encounters = resolve_eval_suite(suite, run.env.generator)
     measured = pixel_records(pixels) if pixels else replayed_results(recordings, encounters)
@@ -183,6 +190,7 @@ def check_command(
         "pixels": str(pixels or recordings),
         "sensor_model": display_path(sensor_model_path(run)),
         "camera": run.env.camera_preset,
+        "policy": policy,
         "replicates": replicates,
         "by_group": verdicts,
     }
