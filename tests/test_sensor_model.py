@@ -232,6 +232,7 @@ def test_the_sensor_model_stands_in_for_the_detector_not_beside_it():
 
 def test_block_suites_resume_block_by_block_and_refuse_another_run(tmp_path, monkeypatch):
     from skydodge.eval import EvalError, blocks
+    from skydodge.outputs import OutputError
 
     monkeypatch.setattr(blocks, "BLOCK", 5)
     synthetic_model(acquire=0.3, std=0.003).save(tmp_path / "m.npz")
@@ -249,7 +250,7 @@ def test_block_suites_resume_block_by_block_and_refuse_another_run(tmp_path, mon
     assert again.flown == 5 and again.results == first.results
     # Block b is the suite drawn from (seed, b): its own encounters, whatever else is flown.
     assert blocks.block_suite(4, 1, 5, ENV.generator).encounters[0].name.startswith("mcb-4-00001")
-    with pytest.raises(EvalError, match="another run"):
+    with pytest.raises(OutputError, match="another run"):
         blocks.run_blocks(12, 5, run, tmp_path / "run")
     with pytest.raises(EvalError, match="mcb:N:SEED"):
         blocks.parse("mcb:0:1")

@@ -8,11 +8,15 @@ at the edge, with one line naming the path.
 
 from __future__ import annotations
 
+import json
 import os
 from collections.abc import Iterable
 from pathlib import Path
 
+from skydodge.config import atomic_write_text
 from skydodge.errors import SkydodgeError
+
+REQUEST_FILE = "request.json"  # what decides a resumable job's outputs (claim_folder)
 
 
 class OutputError(SkydodgeError, ValueError):
@@ -68,3 +72,21 @@ def _check_writable(folder: Path, what: str) -> None:
         raise OutputError(f"{what}: {existing} is a file, not a folder")
     if not os.access(existing, os.W_OK | os.X_OK):
         raise OutputError(f"{what}: {existing} is not writable")
+
+
+def claim_folder(folder: Path, request: dict, what: str) -> None:
+    """Make ``folder`` the home of a resumable job's outputs: write ``request.json`` (what
+    decides them) into a new folder, or check that an existing one's is this same request, so
+    that a resumed job never mixes its outputs with another's. ``what`` names the outputs in
+    the refusal ("the blocks of another run")."""
+    request_file = folder / REQUEST_FILE
+    if request_file.is_file():
+        try:
+            found = json.loads(request_file.read_text())
+        except ValueError:
+            found = None
+        if found != request:
+            raise OutputError(f"{folder} holds {what}: use another folder")
+        return
+    folder.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(request_file, json.dumps(request, indent=1) + "\n")

@@ -21,8 +21,6 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Iterator
-from concurrent.futures import as_completed
 from pathlib import Path
 
 import numpy as np
@@ -32,14 +30,20 @@ from skydodge.config import atomic_write_text
 from skydodge.errors import Interrupted
 from skydodge.eval import EvalError
 from skydodge.eval.metrics import EncounterResult
-from skydodge.eval.runner import Run, RunConfig, fingerprint, fly_chunk
-from skydodge.parallel import spawn_pool, threads_per_worker
+from skydodge.eval.runner import (
+    Run,
+    RunConfig,
+    fingerprint,
+    fly_chunk,
+    local_results,
+    ray_results,
+)
+from skydodge.outputs import claim_folder
 from skydodge.sim.encounters import EncounterSuite, GeneratorConfig, generate_suite
 
 BLOCK = 10_000
 MOST = 10**7
 FORMAT = "skydodge-eval-blocks/1"
-REQUEST_FILE = "request.json"
 
 
 def parse(name: str) -> tuple[int, int] | None:
@@ -77,42 +81,6 @@ def fly_block(
     return block, lines
 
 
-def _local(tasks: list[tuple], workers: int) -> Iterator[tuple[int, list[dict]]]:
-    if workers == 1:
-        for task in tasks:
-            yield fly_block(*task)
-        return
-    threads = threads_per_worker(workers)
-    with spawn_pool(workers) as pool:
-        futures = [pool.submit(fly_block, *task, threads) for task in tasks]
-        for future in as_completed(futures):
-            yield future.result()
-
-
-def _ray(tasks: list[tuple], workers: int, address: str | None) -> Iterator[tuple[int, list[dict]]]:
-    """Blocks as Ray tasks, on the cluster at ``address`` (or ``RAY_ADDRESS``), else on a local
-    instance of ``workers`` CPUs; a task whose worker dies is run again (``max_retries``)."""
-    import os
-
-    import ray
-
-    started = not ray.is_initialized()
-    if started and (address or os.environ.get("RAY_ADDRESS")):
-        ray.init(address=address, log_to_driver=False)
-    elif started:
-        os.environ.setdefault("RAY_raylet_start_wait_time_s", "120")
-        ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
-    try:
-        remote = ray.remote(max_retries=3)(fly_block)
-        pending = [remote.remote(*task, 1) for task in tasks]
-        while pending:
-            ready, pending = ray.wait(pending, num_returns=1)
-            yield ray.get(ready[0])
-    finally:
-        if started:
-            ray.shutdown()
-
-
 def run_blocks(
     count: int,
     seed: int,
@@ -135,13 +103,7 @@ def run_blocks(
         "generator": run.env.generator.model_dump(mode="json"),
         "fingerprint": fingerprint(sample, run),
     }
-    request_file = folder / REQUEST_FILE
-    if request_file.is_file():
-        if json.loads(request_file.read_text()) != request:
-            raise EvalError(f"{folder} holds the blocks of another run: use another folder")
-    else:
-        folder.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(request_file, json.dumps(request, indent=1) + "\n")
+    claim_folder(folder, request, "the blocks of another run")
     sizes = [min(BLOCK, count - first) for first in range(0, count, BLOCK)]
     todo = [(b, size, seed, run) for b, size in enumerate(sizes) if not _file(folder, b).is_file()]
     flown, began = 0, time.perf_counter()
@@ -149,7 +111,10 @@ def run_blocks(
         task = bar.add_task(f"{run.agent.name} on mcb:{count}:{seed}", total=len(sizes))
         bar.advance(task, len(sizes) - len(todo))
         try:
-            source = _ray(todo, workers, address) if backend == "ray" else _local(todo, workers)
+            if backend == "ray":
+                source = ray_results(fly_block, todo, workers, address)
+            else:
+                source = local_results(fly_block, todo, workers)
             for block, lines in source:
                 text = "".join(json.dumps(line) + "\n" for line in lines)
                 atomic_write_text(_file(folder, block), text)

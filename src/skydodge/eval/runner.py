@@ -358,22 +358,32 @@ def append_lines(path: Path, lines: list[dict]) -> None:
 Task = tuple[list[int], list[EncounterSpec], int, RunConfig]
 
 
-def run_local(tasks: list[Task], workers: int) -> Iterator[list[dict]]:
-    """Chunks in this process (one worker) or a pool of processes (``parallel.py``)."""
+def local_results(function: Callable, tasks: list[tuple], workers: int) -> Iterator:
+    """``function(*task)`` for each task, in this process (one worker) or on a pool of
+    processes (``parallel.py``), each given its share of the cores, yielded as they finish."""
     if workers == 1:
         for task in tasks:
-            yield fly_chunk(*task)
+            yield function(*task)
         return
     threads = threads_per_worker(workers)
     with spawn_pool(workers) as pool:
-        futures = [pool.submit(fly_chunk, *task, threads) for task in tasks]
+        futures = [pool.submit(function, *task, threads) for task in tasks]
         for future in as_completed(futures):
             yield future.result()
 
 
-def run_ray(tasks: list[Task], workers: int, address: str | None = None) -> Iterator[list[dict]]:
-    """Chunks as Ray tasks: on the cluster at ``address`` (or ``RAY_ADDRESS``) if given, else
-    on a local Ray instance of ``workers`` CPUs (started here and shut down after)."""
+def run_local(tasks: list[Task], workers: int) -> Iterator[list[dict]]:
+    """Chunks on this machine (:func:`local_results`)."""
+    return local_results(fly_chunk, tasks, workers)
+
+
+def ray_results(
+    function: Callable, tasks: list[tuple], workers: int, address: str | None = None
+) -> Iterator:
+    """``function(*task, 1)`` for each task as a Ray task (one CPU each, so one thread for its
+    networks), yielded as they finish: on the cluster at ``address`` (or ``RAY_ADDRESS``) if
+    given, else on a local Ray instance of ``workers`` CPUs, started here and shut down after.
+    A task whose worker dies is run again (Ray's ``max_retries``)."""
     try:
         import ray
     except ImportError:
@@ -388,7 +398,7 @@ def run_ray(tasks: list[Task], workers: int, address: str | None = None) -> Iter
         os.environ.setdefault("RAY_raylet_start_wait_time_s", "120")
         ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
     try:
-        remote = ray.remote(fly_chunk)  # one CPU per task, so one thread for its networks
+        remote = ray.remote(max_retries=3)(function)
         pending = [remote.remote(*task, 1) for task in tasks]
         while pending:
             ready, pending = ray.wait(pending, num_returns=1)
@@ -396,6 +406,11 @@ def run_ray(tasks: list[Task], workers: int, address: str | None = None) -> Iter
     finally:
         if started:
             ray.shutdown()
+
+
+def run_ray(tasks: list[Task], workers: int, address: str | None = None) -> Iterator[list[dict]]:
+    """Chunks as Ray tasks (:func:`ray_results`)."""
+    return ray_results(fly_chunk, tasks, workers, address)
 
 
 BACKENDS: dict[str, Callable[[list[Task], int], Iterator[list[dict]]]] = {

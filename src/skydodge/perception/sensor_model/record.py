@@ -28,8 +28,9 @@ from pathlib import Path
 import numpy as np
 from rich.progress import Progress
 
-from skydodge.config import atomic_write_bytes, atomic_write_text, read_npz_arrays
+from skydodge.config import atomic_write_bytes, read_npz_arrays
 from skydodge.eval.runner import RunConfig, agent_and_renderer, encounter_seeds
+from skydodge.outputs import REQUEST_FILE, check_output_folder, claim_folder
 from skydodge.parallel import spawn_pool, threads_per_worker
 from skydodge.perception import PerceptionError
 from skydodge.pipeline import Decision, Sensed, VisionAgent
@@ -37,7 +38,6 @@ from skydodge.rollout import Frame, fly
 from skydodge.sim.encounters import EncounterSuite
 
 FORMAT = "skydodge-chain/1"
-REQUEST_FILE = "request.json"
 FIELDS = (
     "time_s",  # (F,)
     "observation",  # (F, 9) true Avoid-v0 observation
@@ -112,8 +112,6 @@ def record_suite(
 ) -> Path:
     """Record every encounter of ``suite`` into ``out`` (module docstring), resuming a folder
     left by an interrupted recording of the same request."""
-    from skydodge.outputs import check_output_folder
-
     out = check_output_folder(Path(out), what="--out")
     request = {
         "format": FORMAT,
@@ -122,13 +120,7 @@ def record_suite(
         "kinds": [spec.intruder.kind.value for spec in suite.encounters],
         "run": run.model_dump(mode="json"),
     }
-    request_file = out / REQUEST_FILE
-    if request_file.is_file():
-        if json.loads(request_file.read_text()) != request:
-            raise PerceptionError(f"{out} holds recordings of other settings; use a new folder")
-    else:
-        out.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(request_file, json.dumps(request, indent=1) + "\n")
+    claim_folder(out, request, "recordings of other settings")
     todo = [i for i in range(len(suite)) if not encounter_file(out, i).is_file()]
     with Progress(disable=not progress) as bar:
         task = bar.add_task(f"chain recordings → {out}", total=len(todo))
