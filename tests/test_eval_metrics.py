@@ -202,3 +202,23 @@ def test_a_large_sample_is_bootstrapped_by_its_counts_to_the_same_interval():
     width, half = by_index[1] - by_index[0], doubled[1] - doubled[0]
     assert width / half == pytest.approx(np.sqrt(2), rel=0.15)
     assert doubled[0] < ratio < doubled[1]
+
+
+def test_a_large_run_shows_its_risk_ratio_settling_on_its_first_n_encounters():
+    from skydodge.eval.metrics import CONVERGENCE_FROM
+
+    rng = np.random.default_rng(8)
+    records = []
+    for i in range(CONVERGENCE_FROM):
+        colliding = rng.random() < 0.5
+        failed = colliding and rng.random() < 0.2  # a true risk ratio of 0.2
+        records.append(record(i, "nmac" if failed else "goal", colliding, 10.0))
+    rows = summarise(records)["convergence"]
+    assert [row["encounters"] for row in rows] == [1000, 2000, 5000, CONVERGENCE_FROM]
+    widths = [row["all"]["risk_ratio_ci95"][1] - row["all"]["risk_ratio_ci95"][0] for row in rows]
+    assert widths == sorted(widths, reverse=True)  # it narrows as the encounters grow
+    assert rows[-1]["all"]["risk_ratio"] == summarise(records)["risk_ratio"]
+    low, high = rows[-1]["all"]["risk_ratio_ci95"]
+    assert low < 0.2 < high
+    assert {"bird", "fixed_wing"} <= rows[0].keys()
+    assert "convergence" not in summarise(records[:100])  # small runs: none

@@ -328,3 +328,18 @@ def test_refreshed_figures_are_recomputed_from_the_records_and_nothing_else_chan
         k: v for k, v in before.items() if k != "risk_ratio_ci95" and k != "by_class"
     }
     assert refresh_figures(tmp_path) == []  # a second refresh finds nothing to change
+
+
+def test_a_run_with_its_convergence_gets_the_plot_of_it(results, tmp_path):
+    path = results / "safety" / "mc20_geometric.json"
+    summary = json.loads(path.read_text())
+    point = {"risk_ratio": 0.2, "risk_ratio_ci95": [0.1, 0.3]}
+    summary["convergence"] = [{"encounters": n, "all": point, "bird": point} for n in (10, 20)]
+    path.write_text(json.dumps(summary))
+    write_report(results, tmp_path / "out")
+    text = (tmp_path / "out" / "report.md").read_text()
+    assert (
+        "![the risk ratio's convergence, geometric on mc:20](convergence_mc20_geometric.png)"
+        in text
+    )
+    assert imageio.imread(tmp_path / "out" / "convergence_mc20_geometric.png").ndim == 3

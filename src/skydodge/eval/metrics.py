@@ -48,6 +48,12 @@ Figures (:func:`summarise`, JSON keys), over all encounters and for each class (
     The deviation cost: the largest cross-track distance from the mission track, averaged over
     all encounters (what avoiding cost in flight path, 0 for the unequipped aircraft).
 
+``convergence`` (runs of :data:`CONVERGENCE_FROM` encounters or more)
+    The risk ratio and its interval, overall and per class, over the suite's first ``n``
+    encounters for ``n`` = 1000, 2000, 5000, 10,000 … up to all of them: a Monte Carlo
+    suite's first ``n`` are a sample of ``n`` of their own, so this shows how the estimate
+    settles and its interval narrows as the encounters grow.
+
 A rate whose denominator is empty is ``None`` (JSON ``null``), never a made-up 0.
 """
 
@@ -64,6 +70,7 @@ EDR_TRACK_S = 3.0  # how long an encounter must be tracked before the alert rang
 BOOTSTRAP_RESAMPLES = 2000
 BOOTSTRAP_SEED = 95
 MULTINOMIAL_ABOVE = 20_000  # encounters above which the bootstrap resamples counts
+CONVERGENCE_FROM = 10_000  # runs this large get the risk ratio's convergence
 
 Outcome = Literal["goal", "clear", "nmac", "collision"]
 
@@ -182,6 +189,34 @@ def safety(results: Sequence[EncounterResult]) -> dict:
     }
 
 
+def convergence(results: Sequence[EncounterResult]) -> list[dict]:
+    """The risk ratio over the first ``n`` encounters, for growing ``n`` (module docstring)."""
+    nmac = np.array([r.nmac for r in results], bool)
+    reference = np.array([r.nmac_unequipped for r in results], bool)
+    kinds = np.array([r.intruder for r in results])
+    sizes = [
+        base * 10**power
+        for power in range(3, 8)
+        for base in (1, 2, 5)
+        if base * 10**power < len(results)
+    ] + [len(results)]
+    rows = []
+    for n in sizes:
+        row = {"encounters": n, "all": _ratio_figures(nmac[:n], reference[:n])}
+        for kind in sorted(set(kinds)):
+            mine = kinds[:n] == kind
+            row[str(kind)] = _ratio_figures(nmac[:n][mine], reference[:n][mine])
+        rows.append(row)
+    return rows
+
+
+def _ratio_figures(nmac: np.ndarray, reference: np.ndarray) -> dict:
+    return {
+        "risk_ratio": ratio(nmac, reference),
+        "risk_ratio_ci95": bootstrap_ratio(nmac, reference),
+    }
+
+
 def summarise(results: Sequence[EncounterResult]) -> dict:
     """The figures of the module docstring, with the counts behind them, over all encounters
     and for each intruder class."""
@@ -203,4 +238,5 @@ def summarise(results: Sequence[EncounterResult]) -> dict:
         else None,
         "detection_range_median_m": percentile(np.array(ranges), 50),
         "by_class": {kind: safety([r for r in results if r.intruder == kind]) for kind in kinds},
+        **({"convergence": convergence(results)} if len(results) >= CONVERGENCE_FROM else {}),
     }

@@ -486,6 +486,12 @@ def safety_section(results: Path, out: Path) -> Section:
                 "Each intruder class against its own volumes (`sim/volumes.py`):\n\n"
                 + markdown_table(CLASS_HEADER, by_class)
             )
+        for path, summary in runs:
+            if summary.get("convergence"):
+                name = f"{agent_label(summary)} on {suite}"
+                slug = re.sub(r"[^A-Za-z0-9]+", "_", path.stem).strip("_")
+                plot_convergence(summary["convergence"], out / f"convergence_{slug}.png", name)
+                parts.append(f"![the risk ratio's convergence, {name}](convergence_{slug}.png)")
         records: dict[str, list[EncounterResult]] = {}
         agents = [agent_label(summary) for _, summary in runs]
         for path, summary in runs:
@@ -743,4 +749,23 @@ def plot_nmac_by_type(records: dict[str, list[EncounterResult]], path: Path, sui
         axes.grid(alpha=0.3, axis="y")
     panels[0].set_ylabel("NMAC rate over colliding encounters (%)")
     panels[1].legend(fontsize=8)
+    save_figure(figure, path)
+
+
+def plot_convergence(rows: list[dict], path: Path, title: str) -> None:
+    """The risk ratio and its 95% interval over the first ``n`` encounters, per class and
+    overall (``metrics.convergence``), against ``n`` on a log scale."""
+    plt = _pyplot()
+    figure, axes = plt.subplots(figsize=(7, 4))
+    groups = [key for key in rows[-1] if key != "encounters"]
+    for group in groups:
+        points = [(r["encounters"], r[group]) for r in rows if r[group]["risk_ratio"] is not None]
+        n = [count for count, _ in points]
+        axes.plot(n, [f["risk_ratio"] for _, f in points], marker="o", ms=3, label=group)
+        low = [f["risk_ratio_ci95"][0] for _, f in points]
+        high = [f["risk_ratio_ci95"][1] for _, f in points]
+        axes.fill_between(n, low, high, alpha=0.2)
+    axes.set(xscale="log", xlabel="encounters", ylabel="risk ratio (95% interval)", title=title)
+    axes.grid(alpha=0.3)
+    axes.legend(fontsize=8)
     save_figure(figure, path)
