@@ -209,9 +209,8 @@ class SensorObserver:
         self.dt = 1.0 / frame_rate_hz
         self.confirm_frames = int(model.meta["confirm_hits"])
         self.reacquire_frames = round(REACQUIRE_S * frame_rate_hz)
-        lengths = np.diff(model.clutter_start)
         self._bank = [np.flatnonzero(model.clutter_kind == k) for k in range(len(model.rho))]
-        self._lengths = lengths
+        self._lengths = np.diff(model.clutter_start)  # each clutter track's frames
         self.seconds = 0.0
 
     def reset(self, seeds) -> None:
