@@ -254,3 +254,20 @@ def test_block_suites_resume_block_by_block_and_refuse_another_run(tmp_path, mon
         blocks.run_blocks(12, 5, run, tmp_path / "run")
     with pytest.raises(EvalError, match="mcb:N:SEED"):
         blocks.parse("mcb:0:1")
+
+
+def test_an_mcb_run_refuses_what_it_cannot_honour_in_one_line(tmp_path):
+    from typer.testing import CliRunner
+
+    from skydodge.cli import app
+    from skydodge.eval import EvalError
+
+    base = ["eval", "--suite", "mcb:10:1", "--agent", "oracle", "--json", str(tmp_path / "r.json")]
+    for extra, says in (
+        (["--fresh"], "delete it to start over"),
+        (["--count", "3"], "an mcb suite is its N"),
+        (["--address", "127.0.0.1:1"], "pass --backend ray"),
+    ):
+        outcome = CliRunner().invoke(app, base + extra)  # main() prints it as one line, exit 2
+        assert isinstance(outcome.exception, EvalError) and says in str(outcome.exception)
+    assert not (tmp_path / "r.blocks").exists()

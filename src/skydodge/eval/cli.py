@@ -165,6 +165,8 @@ def eval_command(
         if count is not None:
             raise EvalError("--count is for suites drawn whole; an mcb suite is its N")
         folder = check_output_folder(json_out.with_suffix(".blocks"), inputs, "the records")
+        if fresh:
+            raise EvalError(f"an mcb run resumes {folder}, block by block: delete it to start over")
         done = blocks.run_blocks(
             *block_suite,
             run,

@@ -59,12 +59,15 @@ A rate whose denominator is empty is ``None`` (JSON ``null``), never a made-up 0
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Literal
 
 import numpy as np
 
 from skydodge.config import StrictModel
+from skydodge.eval import EvalError
 
 EDR_TRACK_S = 3.0  # how long an encounter must be tracked before the alert range
 BOOTSTRAP_RESAMPLES = 2000
@@ -240,3 +243,24 @@ def summarise(results: Sequence[EncounterResult]) -> dict:
         "by_class": {kind: safety([r for r in results if r.intruder == kind]) for kind in kinds},
         **({"convergence": convergence(results)} if len(results) >= CONVERGENCE_FROM else {}),
     }
+
+
+def load_records(path: Path) -> list[EncounterResult]:
+    """The per-encounter records of ``skydodge eval``: its header line is skipped, each result
+    line unwrapped; a last line without its newline (a write cut off) is left out, as the runner
+    does."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as error:
+        raise EvalError(f"cannot read records file {path}: {error}") from None
+    records = []
+    for number, raw in enumerate(text[: text.rfind("\n") + 1].splitlines(), start=1):
+        if not raw.strip():
+            continue
+        try:
+            line = json.loads(raw)
+            if "skydodge_eval" not in line:  # not the header line
+                records.append(EncounterResult.model_validate(line.get("result", line)))
+        except (ValueError, TypeError, AttributeError) as error:
+            raise EvalError(f"{path}, line {number}: not an encounter record ({error})") from None
+    return records

@@ -32,7 +32,7 @@ from typing import Any
 
 from skydodge.config import atomic_write_bytes, atomic_write_text
 from skydodge.eval import EvalError
-from skydodge.eval.metrics import EncounterResult, summarise
+from skydodge.eval.metrics import EncounterResult, load_records, summarise
 from skydodge.viz.tables import detector_table, markdown_table, plot_curves
 
 NONE = "—"
@@ -146,27 +146,6 @@ def reading(paths: list[Path], what: str) -> Iterator[None]:
     except (KeyError, TypeError, AttributeError, IndexError) as error:
         names = ", ".join(map(str, paths))
         raise EvalError(f"{names}: not {what} ({type(error).__name__}: {error})") from None
-
-
-def load_records(path: Path) -> list[EncounterResult]:
-    """The per-encounter records of ``skydodge eval``: its header line is skipped, each result
-    line unwrapped; a last line without its newline (a write cut off) is left out, as the runner
-    does."""
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as error:
-        raise EvalError(f"cannot read records file {path}: {error}") from None
-    records = []
-    for number, raw in enumerate(text[: text.rfind("\n") + 1].splitlines(), start=1):
-        if not raw.strip():
-            continue
-        try:
-            line = json.loads(raw)
-            if "skydodge_eval" not in line:  # not the header line
-                records.append(EncounterResult.model_validate(line.get("result", line)))
-        except (ValueError, TypeError, AttributeError) as error:
-            raise EvalError(f"{path}, line {number}: not an encounter record ({error})") from None
-    return records
 
 
 # ----------------------------------------------------------------------------------- sections

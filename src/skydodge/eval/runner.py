@@ -48,7 +48,7 @@ from collections.abc import Callable, Iterator
 from concurrent.futures import as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
+from typing import Literal, get_args
 
 import numpy as np
 from pydantic import Field, model_validator
@@ -372,11 +372,6 @@ def local_results(function: Callable, tasks: list[tuple], workers: int) -> Itera
             yield future.result()
 
 
-def run_local(tasks: list[Task], workers: int) -> Iterator[list[dict]]:
-    """Chunks on this machine (:func:`local_results`)."""
-    return local_results(fly_chunk, tasks, workers)
-
-
 def ray_results(
     function: Callable, tasks: list[tuple], workers: int, address: str | None = None
 ) -> Iterator:
@@ -408,15 +403,7 @@ def ray_results(
             ray.shutdown()
 
 
-def run_ray(tasks: list[Task], workers: int, address: str | None = None) -> Iterator[list[dict]]:
-    """Chunks as Ray tasks (:func:`ray_results`)."""
-    return ray_results(fly_chunk, tasks, workers, address)
-
-
-BACKENDS: dict[str, Callable[[list[Task], int], Iterator[list[dict]]]] = {
-    "local": run_local,
-    "ray": run_ray,
-}
+BACKENDS: tuple[str, ...] = get_args(Backend)
 
 
 # ------------------------------------------------------------------------------------ runner
@@ -468,9 +455,10 @@ def run_suite(
         label = f"{run.agent.name} on {suite.name}"
         bar_task = bar.add_task(label, total=count, completed=len(done))
         try:
-            source = (
-                run_ray(tasks, workers, address) if backend == "ray" else run_local(tasks, workers)
-            )
+            if backend == "ray":
+                source = ray_results(fly_chunk, tasks, workers, address)
+            else:
+                source = local_results(fly_chunk, tasks, workers)
             for lines in source:
                 new = [line for line in lines if line["result"]["index"] not in done]
                 if results is not None:

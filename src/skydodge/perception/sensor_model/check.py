@@ -22,7 +22,6 @@ the tolerance alone would judge the sample's luck as much as the model.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -109,15 +108,6 @@ def replayed_results(folder: Path, suite: EncounterSuite) -> list[EncounterResul
     agent = VisionAgent(RecordedObserver(recorded), policy, run.env.frame_rate_hz)
     flight = fly(agent, specs, seeds, run.flown_env)
     return encounter_results(indices, specs, flight, fly_unequipped(specs, seeds, run))
-
-
-def pixel_records(path: Path) -> list[EncounterResult]:
-    """An evaluation's per-encounter records (its ``.jsonl``)."""
-    try:
-        lines = Path(path).read_text().splitlines()[1:]
-        return [EncounterResult.model_validate(json.loads(line)["result"]) for line in lines]
-    except (OSError, ValueError, KeyError) as error:
-        raise PerceptionError(f"{path}: not an evaluation's records ({error})") from None
 
 
 def replicate(suite: EncounterSuite, number: int) -> EncounterSuite:

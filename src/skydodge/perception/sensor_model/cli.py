@@ -133,6 +133,7 @@ def check_command(
 
     from skydodge.config import atomic_write_text
     from skydodge.envs.avoid import load_env_config
+    from skydodge.eval.metrics import load_records
     from skydodge.eval.runner import resolve_eval_suite, sensor_model_path
     from skydodge.outputs import check_output_file
     from skydodge.perception import PerceptionError
@@ -140,7 +141,6 @@ def check_command(
         check_run,
         compare,
         model_results,
-        pixel_records,
         replayed_results,
     )
     from skydodge.shipped import display_path
@@ -154,7 +154,7 @@ def check_command(
         policy,
     )
     encounters = resolve_eval_suite(suite, run.env.generator)
-    measured = pixel_records(pixels) if pixels else replayed_results(recordings, encounters)
+    measured = load_records(pixels) if pixels else replayed_results(recordings, encounters)
     flown = {r.index for r in measured}
     encounters = encounters.model_copy(
         update={"encounters": [s for i, s in enumerate(encounters.encounters) if i in flown]}

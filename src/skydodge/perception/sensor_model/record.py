@@ -22,18 +22,16 @@ from __future__ import annotations
 
 import io
 import json
-from concurrent.futures import as_completed
 from pathlib import Path
 
 import numpy as np
 from rich.progress import Progress
 
 from skydodge.config import atomic_write_bytes, read_npz_arrays
-from skydodge.eval.runner import RunConfig, agent_and_renderer, encounter_seeds
+from skydodge.eval.runner import RunConfig, agent_and_renderer, encounter_seeds, local_results
 from skydodge.outputs import REQUEST_FILE, check_output_folder, claim_folder
-from skydodge.parallel import spawn_pool, threads_per_worker
 from skydodge.perception import PerceptionError
-from skydodge.pipeline import Decision, Sensed, VisionAgent
+from skydodge.pipeline import VisionAgent
 from skydodge.rollout import Frame, fly
 from skydodge.sim.encounters import EncounterSuite
 
@@ -52,34 +50,14 @@ FIELDS = (
 )
 
 
-class _Watched:
-    """The vision agent, with its last decision kept for the per-frame hook."""
-
-    needs_frames = True
-
-    def __init__(self, agent: VisionAgent) -> None:
-        self.agent, self.decision = agent, None
-
-    def reset(self, seeds) -> None:
-        self.agent.reset(seeds)
-
-    def act(self, sensed: Sensed) -> Decision:
-        self.decision = self.agent.act(sensed)
-        return self.decision
-
-    def timings(self) -> dict[str, float]:
-        return self.agent.timings()
-
-
 def record_encounter(
     index: int, suite: EncounterSuite, run: RunConfig, threads: int = 0
-) -> dict[str, np.ndarray]:
-    """Encounter ``index`` of ``suite`` flown by the vision agent of ``run``, every answered
-    frame's estimate and truth (module docstring)."""
+) -> tuple[int, dict[str, np.ndarray]]:
+    """Encounter ``index`` of ``suite`` flown by the vision agent of ``run``: ``index`` and
+    every answered frame's estimate and truth (module docstring)."""
     agent, renderer = agent_and_renderer(run, threads)
     if not isinstance(agent, VisionAgent):
         raise PerceptionError("the chain's recordings are of the vision agent")
-    watched = _Watched(agent)
     rows: dict[str, list] = {name: [] for name in FIELDS}
 
     def keep(frame: Frame) -> None:
@@ -89,8 +67,8 @@ def record_encounter(
         info = frame.info
         rows["time_s"].append(info["time_s"])
         rows["observation"].append(frame.observation)
-        rows["estimate"].append(agent.estimate[0])
-        rows["track_id"].append(int(watched.decision.track_id[0]))
+        rows["estimate"].append(agent.estimate[0])  # what it answered this frame with
+        rows["track_id"].append(int(agent.observer.track_ids()[0]))
         rows["engaged"].append(frame.engaged)
         rows["pixels"].append(info["pixels"])
         rows["uv_px"].append((info["u"], info["v"]))
@@ -99,8 +77,8 @@ def record_encounter(
         rows["range_m"].append(info["range_m"])
 
     spec = suite.encounters[index]
-    fly(watched, [spec], [encounter_seeds(suite.seed, index)], run.flown_env, renderer, keep)
-    return {name: np.asarray(values) for name, values in rows.items()}
+    fly(agent, [spec], [encounter_seeds(suite.seed, index)], run.flown_env, renderer, keep)
+    return index, {name: np.asarray(values) for name, values in rows.items()}
 
 
 def encounter_file(out: Path, index: int) -> Path:
@@ -124,19 +102,10 @@ def record_suite(
     todo = [i for i in range(len(suite)) if not encounter_file(out, i).is_file()]
     with Progress(disable=not progress) as bar:
         task = bar.add_task(f"chain recordings → {out}", total=len(todo))
-        if workers == 1:
-            for index in todo:
-                _write(encounter_file(out, index), record_encounter(index, suite, run))
-                bar.advance(task)
-            return out
-        threads = threads_per_worker(workers)
-        with spawn_pool(workers) as pool:
-            futures = {
-                pool.submit(record_encounter, index, suite, run, threads): index for index in todo
-            }
-            for future in as_completed(futures):
-                _write(encounter_file(out, futures[future]), future.result())
-                bar.advance(task)
+        tasks = [(index, suite, run) for index in todo]
+        for index, arrays in local_results(record_encounter, tasks, workers):
+            _write(encounter_file(out, index), arrays)
+            bar.advance(task)
     return out
 
 
