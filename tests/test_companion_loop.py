@@ -33,9 +33,12 @@ DELIVERY_S = 0.05  # a command sent just before the cut may still be on its way
 COMMAND = [sys.executable, "-m", "skydodge.cli"]
 
 
-def demo_spec(tmp_path):
-    """The demo's encounter at the JSBSim Cessna's cruise, as a spec file."""
+def demo_spec(tmp_path, duration_s: float | None = None):
+    """The demo's encounter at the JSBSim Cessna's cruise, as a spec file; ``duration_s`` cuts
+    it short (for the cuts' tests, which the vehicle's end does not concern)."""
     spec = demo_at_cruise()
+    if duration_s is not None:
+        spec = spec.model_copy(update={"duration_s": duration_s})
     path = tmp_path / "demo.json"
     path.write_text(spec.model_dump_json())
     return spec, path
@@ -86,22 +89,26 @@ def fly_the_loop(
     return json.loads(vehicle_json.read_text()), json.loads(companion_json.read_text()), log
 
 
-def in_process(spec):
+@pytest.fixture(scope="module")
+def alone():
+    """The demo encounter flown by the in-process vision agent, once for both dialects."""
     config = EnvConfig(
         backend="jsbsim", terminate_on_nmac=False, generator={"ownship_airspeed": CRUISE}
     )
     renderer = Renderer(PinholeCamera(config.camera), config.render, config.scenery_seed)
-    return fly(make_agent(AgentSpec(name="vision"), config), [spec], [(0, 0)], config, renderer)
+    agent = make_agent(AgentSpec(name="vision"), config)
+    return fly(agent, [demo_at_cruise()], [(0, 0)], config, renderer)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
-def test_the_loop_clears_the_demo_encounter_as_the_in_process_agent_does(tmp_path, autopilot):
-    spec, spec_file = demo_spec(tmp_path)
+def test_the_loop_clears_the_demo_encounter_as_the_in_process_agent_does(
+    tmp_path, autopilot, alone
+):
+    _, spec_file = demo_spec(tmp_path)
     vehicle, companion, log = fly_the_loop(
         tmp_path, spec_file, "--speed", "0.5", autopilot=autopilot
     )
-    alone = in_process(spec)
     assert alone.outcome == ["goal"]  # cleared, as unequipped it collides (test_demo's kind)
     assert vehicle["outcome"] == alone.outcome[0] and companion["outcome"] == "clear"
     assert companion["min_separation_m"] == pytest.approx(vehicle["min_separation_m"], abs=0.01)
@@ -119,7 +126,7 @@ def test_the_loop_clears_the_demo_encounter_as_the_in_process_agent_does(tmp_pat
 
 @pytest.mark.slow
 def test_cut_video_and_mavlink_stop_the_commands_in_time(tmp_path):
-    _, spec_file = demo_spec(tmp_path)
+    _, spec_file = demo_spec(tmp_path, duration_s=28.0)  # cut short after the cuts
     cuts = ["--cut", "video@20-22", "--cut", "mavlink@25"]
     vehicle, companion, log = fly_the_loop(tmp_path, spec_file, *cuts)
     video_cut, link_cut = vehicle["cuts"]
@@ -141,9 +148,7 @@ def test_px4_cut_video_stops_the_setpoints_and_hands_back_the_mission(tmp_path):
     the stream runs for the lead before OFFBOARD is asked for again; the MAVLink cut, which
     the mission request cannot cross, ends it in the failsafe. The encounter is cut short after
     the cuts: its outcome is not what this test measures."""
-    spec, _ = demo_spec(tmp_path)
-    short = tmp_path / "short.json"
-    short.write_text(spec.model_copy(update={"duration_s": 28.0}).model_dump_json())
+    _, short = demo_spec(tmp_path, duration_s=28.0)
     cuts = ["--cut", "video@20-22", "--cut", "mavlink@25"]
     vehicle, companion, log = fly_the_loop(tmp_path, short, *cuts, autopilot="px4")
     video_cut, link_cut = vehicle["cuts"]

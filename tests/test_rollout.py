@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from skydodge import rollout
 from skydodge.control.baselines import geometric_rule
 from skydodge.control.evaluate import evaluate
 from skydodge.envs.avoid import EnvConfig
@@ -79,6 +80,36 @@ def test_a_hook_and_the_renderer_change_no_outcome():
     for name in ("min_separation", "nmac", "goal", "manoeuvre_onset", "episode_return"):
         np.testing.assert_array_equal(getattr(bare, name), getattr(hooked, name))
     assert {frame.row for frame in seen} == {0, 1, 2, 3} and seen[0].image.shape == (240, 320, 3)
+
+
+DAA_HALF = FLOWN.with_camera("daa-half")
+
+
+@pytest.mark.parametrize(
+    ("agent", "config"),
+    [
+        (AgentSpec(name="pilot"), FLOWN),
+        (AgentSpec(name="oracle"), FLOWN),
+        (AgentSpec(name="vision", observer="sensor-model"), DAA_HALF),
+        (AgentSpec(name="vision", observer="sensor-model", policy="geometric"), DAA_HALF),
+    ],
+    ids=["pilot", "oracle", "sensor-model", "sensor-model-geometric"],
+)
+def test_dropping_the_ended_encounters_from_the_batch_changes_no_outcome(
+    agent, config, monkeypatch
+):
+    """The batch shrinks as its encounters end (``rollout.COMPACT_AT``); every outcome is the
+    one the whole batch flown to its end gives, in the order the encounters were given."""
+    specs = generate_suite("mc", 40, 11, config.generator).encounters
+    seeds = [encounter_seeds(11, index) for index in range(40)]
+    compacted = fly(make_agent(agent, config), specs, seeds, config)
+    monkeypatch.setattr(rollout, "COMPACT_AT", 0.0)  # never: the whole batch to the end
+    whole = fly(make_agent(agent, config), specs, seeds, config)
+    assert compacted.encounter_frames < 0.8 * whole.encounter_frames  # it did shrink
+    assert compacted.outcome == whole.outcome
+    for name, value in vars(whole).items():
+        if isinstance(value, np.ndarray):
+            np.testing.assert_array_equal(getattr(compacted, name), value, err_msg=name)
 
 
 def test_training_evaluations_and_the_eval_runner_fly_the_same_encounters_alike():

@@ -369,8 +369,8 @@ def bench_safety(
     ] = None,
     encounters: Annotated[
         int, typer.Option(min=100, help="Monte Carlo encounters for the sensor model's runs.")
-    ] = 8000,
-    chunk: Annotated[int, typer.Option(min=1, help="Encounters flown together in a batch.")] = 2000,
+    ] = 16000,
+    chunk: Annotated[int, typer.Option(min=1, help="Encounters flown together in a batch.")] = 1000,
     pixel_encounters: Annotated[
         int, typer.Option(min=1, help="Encounters flown pixel by pixel (the peer).")
     ] = 2,

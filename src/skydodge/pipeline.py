@@ -66,7 +66,7 @@ from skydodge.config import StrictModel
 from skydodge.control.baselines import Unequipped, geometric_rule, load_policy
 from skydodge.control.engage import EngagedPolicy
 from skydodge.control.pilots import PilotConfig, ScriptedPilot
-from skydodge.control.policy import Policy
+from skydodge.control.policy import Policy, keeps_rows
 from skydodge.envs.avoid import STATE_FEATURES, EnvConfig
 from skydodge.perception.motion.detector import MotionDetector
 from skydodge.perception.saliency import SaliencyMethod, make_method
@@ -122,6 +122,10 @@ class Agent(Protocol):
     def timings(self) -> dict[str, float]:
         """Seconds spent in each stage (``"policy"``, ``"detector"`` …) since :meth:`reset`."""
 
+    # An agent may also offer ``keeps_rows`` (True) and ``keep(rows)``: go on with the
+    # encounters at ``rows`` only, so that a rollout stops flying those that have ended
+    # (``rollout.py``). One without them is flown on the whole batch to its end.
+
 
 class StateAgent:
     """A control policy on the true ``Avoid-v0`` observation.
@@ -139,6 +143,13 @@ class StateAgent:
     def reset(self, seeds: Sequence[int]) -> None:
         self.policy.reset(len(seeds))
         self._policy_s = 0.0
+
+    @property
+    def keeps_rows(self) -> bool:
+        return keeps_rows(self.policy)
+
+    def keep(self, rows: np.ndarray) -> None:
+        self.policy.keep(rows)
 
     def act(self, sensed: Sensed) -> Decision:
         start = time.perf_counter()
@@ -160,6 +171,9 @@ class PilotBatch:
 
     def reset(self, num: int) -> None:
         pass  # the pilots are made fresh for each batch (PilotAgent.reset)
+
+    def keep(self, rows: np.ndarray) -> None:
+        self.pilots = [self.pilots[row] for row in rows]
 
     def act(self, observation: np.ndarray) -> np.ndarray:
         rows = zip(self.pilots, observation, strict=True)
@@ -232,6 +246,15 @@ class VisionAgent:
         self.observer.reset(seeds)
         self.policy.reset(seeds)
         self.estimate = None
+
+    @property
+    def keeps_rows(self) -> bool:
+        return keeps_rows(self.observer) and self.policy.keeps_rows
+
+    def keep(self, rows: np.ndarray) -> None:
+        self.observer.keep(rows)
+        self.policy.keep(rows)
+        self.estimate = None if self.estimate is None else self.estimate[rows]
 
     def act(self, sensed: Sensed) -> Decision:
         active = np.ones(len(sensed.attitude), bool) if sensed.active is None else sensed.active

@@ -14,6 +14,13 @@ How a batch is flown
     (when ``config.terminate_on_nmac``) at an NMAC; its outcome is taken at the step it ended,
     and the others fly on. Rows never mix: row ``i``'s flight depends only on row ``i``.
 
+    Encounters end at very different times (a batch of Monte Carlo encounters flies a median
+    half of its longest), so once a quarter of the batch has ended the rows still flying are
+    kept and the others dropped, by the task and the agent alike (their ``keep``): the batch
+    shrinks as it flies, instead of stepping finished encounters to the end of the longest.
+    Only agents that can drop rows are compacted (``pipeline.Agent``), and never a rendered
+    or hooked flight, whose frames and hook are indexed by the batch's rows.
+
 Randomness
     Each encounter brings two seeds (:data:`Seeds`): the agent's (``Agent.reset``: the scripted
     pilot's draws) and the camera noise's (the renderer's per-frame stream, continued frame by
@@ -62,6 +69,7 @@ from skydodge.pipeline import Agent, Decision, Sensed
 from skydodge.sim.encounters import EncounterSpec
 from skydodge.sim.render import GroundTruth, Renderer
 
+COMPACT_AT = 0.75  # drop the ended encounters once no more than this share of the batch flies
 MANOEUVRE_DEG = 5.0  # a heading command this far off the mission heading is a manoeuvre
 DETECTION_TOLERANCE_PX = 10.0  # how far a track may sit from the obstacle and still be on it
 
@@ -148,8 +156,9 @@ def fly(
     agent.reset([agent_seed for agent_seed, _ in seeds])
     camera = None if renderer is None else _Camera(renderer, seeds, config)
     outcomes = _Outcomes(world, config)
+    compacting = renderer is None and on_frame is None and getattr(agent, "keeps_rows", False)
     step_into = None  # (reward, terminated, truncated, goal) of the step into this frame
-    steps = 0
+    encounter_frames = 0
     while stop is None or not stop():
         done = outcomes.done
         # The frames shown now: those still flying and, to a hook, those that just ended.
@@ -174,12 +183,18 @@ def fly(
         if decision is None:
             break
         observation, *step_into = task.step(decision.action)
-        steps += 1
+        encounter_frames += task.num
         outcomes.stepped(*step_into)
         if outcomes.done.all() and on_frame is None:
             break
+        flying = np.flatnonzero(~outcomes.done)
+        if compacting and len(flying) <= COMPACT_AT * task.num:
+            task.keep(flying)
+            agent.keep(flying)
+            outcomes.keep(flying)
+            observation = observation[flying]
     stage_s = agent.timings() | ({"render": camera.seconds} if camera is not None else {})
-    return outcomes.flight(stage_s, steps * num)
+    return outcomes.flight(stage_s, encounter_frames)
 
 
 class _Camera:
@@ -204,7 +219,42 @@ class _Camera:
 
 class _Outcomes:
     """The outcomes of a batch (:class:`Flight`), measured as it flies: what the agent decided
-    at each frame, and how each encounter stood when it ended."""
+    at each frame, and how each encounter stood when it ended. Its arrays follow the batch's
+    rows as it is compacted (:meth:`keep`); each dropped encounter's outcome is kept in
+    ``final``, in the order the encounters were given."""
+
+    # The per-encounter arrays: those that become the Flight's, then those only measuring.
+    RESULTS = (
+        "done",
+        "goal",
+        "nmac",
+        "lowc",
+        "collision",
+        "min_horizontal",
+        "min_vertical",
+        "min_separation",
+        "returns",
+        "duration",
+        "first_detection",
+        "first_range",
+        "engaged",
+        "engaged_range",
+        "onset",
+        "deviation",
+        "tracked_before_alert",
+        "reaches_alert",
+        "false_tracks",
+    )
+    WORKING = (
+        "start",
+        "across",
+        "just_ended",
+        "alert_range",
+        "alerted",
+        "starts_outside",
+        "seen_run",
+        "last_track",
+    )
 
     def __init__(self, world, config: EnvConfig) -> None:
         num = len(world.time)
@@ -225,7 +275,21 @@ class _Outcomes:
         self.first_detection, self.first_range = np.full((2, num), np.nan)
         self.engaged, self.engaged_range, self.onset = np.full((3, num), np.nan)
         self.deviation, self.duration, self.returns = np.zeros((3, num))
-        self.minima = {name: np.zeros(num) for name in ("horizontal", "vertical", "separation")}
+        self.min_horizontal, self.min_vertical, self.min_separation = np.zeros((3, num))
+        self.index = np.arange(num)  # each row's encounter, in the order given
+        self.final = {name: getattr(self, name).copy() for name in self.RESULTS}
+
+    def keep(self, rows: np.ndarray) -> None:
+        """Go on with the rows ``rows`` only: the others' outcomes (all ended) into ``final``."""
+        self._retire(np.setdiff1d(np.arange(len(self.index)), rows))
+        for name in self.RESULTS + self.WORKING:
+            setattr(self, name, getattr(self, name)[rows])
+        self.counted_tracks = [self.counted_tracks[row] for row in rows]
+        self.index = self.index[rows]
+
+    def _retire(self, rows: np.ndarray) -> None:
+        for name in self.RESULTS:
+            self.final[name][self.index[rows]] = getattr(self, name)[rows]
 
     def decided(self, decision: Decision) -> None:
         """The agent's answer to this frame: a first detection, engagement or manoeuvre."""
@@ -278,14 +342,16 @@ class _Outcomes:
         self.goal[ended], self.duration[ended] = reached[ended], world.time[ended]
         self.nmac[ended], self.collision[ended] = world.nmac[ended], world.collision[ended]
         self.lowc[ended] = world.lowc[ended]
-        self.minima["horizontal"][ended] = world.min_horizontal[ended]
-        self.minima["vertical"][ended] = world.min_vertical[ended]
-        self.minima["separation"][ended] = world.min_separation[ended]
+        self.min_horizontal[ended] = world.min_horizontal[ended]
+        self.min_vertical[ended] = world.min_vertical[ended]
+        self.min_separation[ended] = world.min_separation[ended]
         self.done |= ended
         self.just_ended = ended
 
     def flight(self, stage_s: dict[str, float], encounter_frames: int) -> Flight:
-        collision, nmac, goal = self.collision, self.nmac, self.goal
+        self._retire(np.arange(len(self.index)))
+        final = self.final
+        collision, nmac, goal = final["collision"], final["nmac"], final["goal"]
         outcome = np.where(
             collision, "collision", np.where(nmac, "nmac", np.where(goal, "goal", "clear"))
         )
@@ -293,23 +359,23 @@ class _Outcomes:
             outcome=outcome.tolist(),
             goal=goal,
             nmac=nmac | collision,
-            lowc=self.lowc,
+            lowc=final["lowc"],
             collision=collision,
-            min_horizontal=self.minima["horizontal"],
-            min_vertical=self.minima["vertical"],
-            min_separation=self.minima["separation"],
-            episode_return=self.returns,
-            duration=self.duration,
-            first_detection=self.first_detection,
-            first_detection_range=self.first_range,
-            engaged=self.engaged,
-            engaged_range=self.engaged_range,
-            manoeuvre_onset=self.onset,
-            path_deviation=self.deviation,
-            tracked_before_alert=self.tracked_before_alert,
-            reaches_alert=self.reaches_alert,
-            false_tracks=self.false_tracks,
-            ended=self.done.copy(),
+            min_horizontal=final["min_horizontal"],
+            min_vertical=final["min_vertical"],
+            min_separation=final["min_separation"],
+            episode_return=final["returns"],
+            duration=final["duration"],
+            first_detection=final["first_detection"],
+            first_detection_range=final["first_range"],
+            engaged=final["engaged"],
+            engaged_range=final["engaged_range"],
+            manoeuvre_onset=final["onset"],
+            path_deviation=final["deviation"],
+            tracked_before_alert=final["tracked_before_alert"],
+            reaches_alert=final["reaches_alert"],
+            false_tracks=final["false_tracks"],
+            ended=final["done"],
             stage_s=stage_s,
             encounter_frames=encounter_frames,
         )

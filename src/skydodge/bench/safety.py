@@ -16,7 +16,10 @@ Figures (JSON keys):
 * ``encounter_frames_per_s_sensor_model`` — frames answered per second by the sensor model's
   agents (its speed whatever the encounters' length).
 
-The encounters are a Monte Carlo suite of seed 7300, which no evaluation uses.
+The encounters are a Monte Carlo suite of seed 7300, which no evaluation uses. The default
+batch of 1000 is this 2-core machine's fastest with both cores busy (2026-12-24: 969, 1292 and
+1216 encounters/s at 500, 1000 and 2000 a batch with 2 workers; 1108 at 4000): a batch's arrays
+outgrow a core's cache, and two workers then share the memory bus rather than doubling.
 """
 
 from __future__ import annotations
@@ -38,8 +41,8 @@ def _rate(suite, run: RunConfig, workers: int, backend: str = "local") -> tuple[
 
 def run_safety_benchmark(
     camera: str = "daa-half",
-    encounters: int = 8000,
-    chunk: int = 2000,
+    encounters: int = 16000,
+    chunk: int = 1000,
     pixel_encounters: int = 2,
     ray: bool = False,
 ) -> dict:

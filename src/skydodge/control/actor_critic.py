@@ -135,6 +135,9 @@ class RBFActorCritic:
     def reset(self, num: int) -> None:
         """The policy is memoryless (the learner's traces are :meth:`reset_traces`)."""
 
+    def keep(self, rows: np.ndarray) -> None:
+        """Memoryless: nothing to drop."""
+
     def reset_traces(self, num: int) -> None:
         """Empty eligibility traces (and fresh exploration noise) for ``num`` parallel episodes."""
         self.traces = np.zeros((num, self.features.size))

@@ -37,6 +37,9 @@ class Unequipped:
     def reset(self, num: int) -> None:
         pass
 
+    def keep(self, rows: np.ndarray) -> None:
+        """Memoryless: nothing to drop."""
+
     def act(self, observation: np.ndarray) -> np.ndarray:
         return np.zeros((len(observation), 2))
 

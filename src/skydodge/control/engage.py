@@ -106,6 +106,11 @@ class EngagedPolicy:
         self.seen = np.zeros((self.judge_frames + 1, num, len(STATE_FEATURES)))
         self.engaged = np.zeros(num, bool)
 
+    def keep(self, rows: np.ndarray) -> None:
+        """Go on with the episodes at ``rows`` only (``policy.py``)."""
+        self.policy.keep(rows)
+        self.seen, self.engaged = self.seen[:, rows], self.engaged[rows]
+
     def act(self, observation: np.ndarray) -> np.ndarray:
         self.seen = np.roll(self.seen, 1, axis=0)
         self.seen[0] = observation

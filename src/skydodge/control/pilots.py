@@ -100,6 +100,15 @@ class ScriptedPilot:
         self.side = np.zeros(num)
         self.out_of_view_s = np.zeros(num)
 
+    def keep(self, rows: np.ndarray) -> None:
+        """Go on with the episodes at ``rows`` only (``policy.py``). (A batch of pilots with
+        hand noise draws it from one generator, so its flights depend on the batch's rows,
+        dropped or not; ``pipeline.PilotAgent`` gives each encounter a pilot of its own.)"""
+        self.delay, self.turn, self.bank = self.delay[rows], self.turn[rows], self.bank[rows]
+        self.seen = self.seen[:, rows]
+        self.phase, self.side = self.phase[rows], self.side[rows]
+        self.out_of_view_s = self.out_of_view_s[rows]
+
     def act(self, observation: np.ndarray) -> np.ndarray:
         cfg = self.config
         self.seen = np.roll(self.seen, 1, axis=0)

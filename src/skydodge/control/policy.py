@@ -5,6 +5,10 @@ maps their observations ``(num, 9)`` (the ``Avoid-v0`` state observation,
 ``envs.avoid.STATE_FEATURES``) to actions ``(num, 2)`` in ``[−1, 1]²``. Pilots and the
 collision-course judgement keep per-episode memory (what they have seen, what they decided);
 learned policies are memoryless and ignore ``reset``.
+
+A policy may also offer ``keep(rows)``: go on with the episodes at ``rows`` only, dropping the
+others' memory. A rollout uses it to stop flying the encounters that have ended (``rollout.py``);
+a policy without it is flown on the whole batch to its end.
 """
 
 from __future__ import annotations
@@ -20,3 +24,8 @@ class Policy(Protocol):
     def reset(self, num: int) -> None: ...
 
     def act(self, observation: np.ndarray) -> np.ndarray: ...
+
+
+def keeps_rows(*components: object) -> bool:
+    """Whether every one of these batched components (policies, observers) can drop rows."""
+    return all(callable(getattr(component, "keep", None)) for component in components)

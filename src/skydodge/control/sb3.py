@@ -89,6 +89,9 @@ class SB3Policy:
     def reset(self, num: int) -> None:
         pass
 
+    # No keep(): PyTorch's batched products round a row's last bit by the batch's size, so an
+    # encounter flies the same in any batch only if the batch is never shrunk (rollout.py).
+
     def act(self, observation: np.ndarray) -> np.ndarray:
         return self.model.predict(np.asarray(observation, np.float32), deterministic=True)[0]
 

@@ -357,6 +357,13 @@ class AvoidTask:
             self._previous[name][rows] = value
         return self._observation(fresh, fresh, rows)
 
+    def keep(self, rows: np.ndarray) -> None:
+        """Fly on with the encounters at ``rows`` only (``EncounterWorld.keep``)."""
+        self.world.keep(rows)
+        self.num = len(rows)
+        self._exit_uv, self._failed = self._exit_uv[rows], self._failed[rows]
+        self._previous = {name: value[rows] for name, value in self._previous.items()}
+
     def references(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Map normalised actions (N, 2) to ``(ψ_ref, φ_ref)`` (module docstring)."""
         try:

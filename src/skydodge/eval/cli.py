@@ -107,7 +107,13 @@ def eval_command(
         ),
     ] = None,
     chunk: Annotated[
-        int, typer.Option(min=1, help="Encounters flown together in a batch (JSBSim: 1).")
+        int,
+        typer.Option(
+            min=1,
+            help="Encounters flown together in a batch (JSBSim: 1). The sensor model and the "
+            "state agents fly fastest at about 1000; the vision agent holds a frame per "
+            "encounter of the batch.",
+        ),
     ] = 100,
     count: Annotated[
         int | None,

@@ -86,6 +86,10 @@ class OwnshipState:
     def copy(self) -> OwnshipState:
         return OwnshipState(*(np.array(value, copy=True) for value in vars(self).values()))
 
+    def take(self, rows: np.ndarray) -> OwnshipState:
+        """The aircraft at ``rows`` only."""
+        return OwnshipState(*(value[rows] for value in vars(self).values()))
+
 
 def bank_command(
     heading: np.ndarray, heading_ref: np.ndarray, bank_ref: np.ndarray, gain: float, max_bank: float
@@ -175,6 +179,11 @@ class KinematicOwnship(OwnshipModel):
             getattr(self.state, name)[rows] = value
         self._altitude_ref[rows] = fresh._altitude_ref
         self._airspeed_ref[rows] = fresh._airspeed_ref
+
+    def keep(self, rows: np.ndarray) -> None:
+        """Fly on with the aircraft at ``rows`` only (a rollout's compaction, ``rollout.py``)."""
+        self._state = self.state.take(rows)
+        self._altitude_ref, self._airspeed_ref = self._altitude_ref[rows], self._airspeed_ref[rows]
 
     def step(self, heading_ref: np.ndarray, bank_ref: np.ndarray, duration: float) -> None:
         substeps = max(1, round(duration / self.config.substep))

@@ -45,6 +45,27 @@ class ObstacleState:
     range_m: np.ndarray  # (N,) 3-D distance camera → intruder
 
 
+# The world's arrays with one entry per encounter (besides its track, ownship, cylinders and
+# obstacle), which keep() subsets.
+PER_ENCOUNTER = (
+    "time",
+    "duration",
+    "collision_radius",
+    "mission_heading",
+    "min_horizontal",
+    "min_vertical",
+    "min_separation",
+    "nmac",
+    "lowc",
+    "collision",
+    "seen",
+    "range_rate",
+    "intruder_position",
+    "intruder_heading",
+    "relative",
+)
+
+
 @dataclass(frozen=True)
 class Truth:
     """What the simulator knows of N encounters' obstacles beyond the ``Avoid-v0`` features:
@@ -209,6 +230,19 @@ class EncounterWorld:
         self.ownship.reset_rows(rows, *self._ownship_initial(specs))
         self.mission_heading[rows] = self.ownship.state.yaw[rows]
         self._start_measurements(rows)
+
+    def keep(self, rows: np.ndarray) -> None:
+        """Fly on with the encounters at ``rows`` only, in that order (a rollout drops those
+        that have ended, ``rollout.py``; kinematic backend only)."""
+        if not isinstance(self.ownship, KinematicOwnship):
+            raise TypeError("dropping encounters needs the kinematic ownship")
+        self.specs = [self.specs[row] for row in rows]
+        self.track = self.track.subset(rows)
+        self.ownship.keep(rows)
+        self.cylinders = {name: values[rows] for name, values in self.cylinders.items()}
+        self.obstacle = ObstacleState(**{k: v[rows] for k, v in vars(self.obstacle).items()})
+        for name in PER_ENCOUNTER:
+            setattr(self, name, getattr(self, name)[rows])
 
     def _cylinders(self, specs: list[EncounterSpec]) -> dict[str, np.ndarray]:
         """Each encounter's NMAC and well-clear cylinders, from its intruder's class (a class

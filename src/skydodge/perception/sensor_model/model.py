@@ -190,6 +190,22 @@ def load_for_env(path: str | Path | None, env: EnvConfig) -> SensorModel:
     return model
 
 
+# The observer's arrays with one entry per encounter.
+PER_ENCOUNTER = (
+    "seeds",
+    "tracked",
+    "age",
+    "untracked",
+    "in_view_run",
+    "z",
+    "clutter",
+    "clutter_step",
+    "ids",
+    "track_id",
+    "exit_uv",
+)
+
+
 class SensorObserver:
     """The vision agent's observer on the sensor model: the truth in, the chain's observation
     out (module docstring), for N encounters at once."""
@@ -225,6 +241,11 @@ class SensorObserver:
         self.ids = np.zeros(num, int)  # tracks begun so far: the next id
         self.track_id = np.full(num, -1)
         self.exit_uv = np.zeros((num, 2))
+
+    def keep(self, rows: np.ndarray) -> None:
+        """Go on with the encounters at ``rows`` only (a rollout's compaction)."""
+        for name in PER_ENCOUNTER:
+            setattr(self, name, getattr(self, name)[rows])
 
     def observe_truth(self, state: np.ndarray, truth: Truth, active: np.ndarray) -> np.ndarray:
         """One frame of every encounter, its true observation ``state`` (N, 9) and ``truth``:
