@@ -1,10 +1,12 @@
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from skydodge.control import ControlError
 from skydodge.control.actor_critic import (
+    MIRRORED,
     ActorCriticConfig,
     RBFActorCritic,
     cacla_update,
@@ -75,6 +77,56 @@ def test_a_saved_policy_acts_identically_after_loading(tmp_path):
     np.testing.assert_array_equal(loaded.value(obs), agent.value(obs))
     assert loaded.config == agent.config
     assert np.abs(agent.act(obs)).max() <= 1.0
+
+
+MIRRORED_AGENT = ActorCriticConfig(
+    mirrored=True,
+    rbf=RBFConfig(
+        inputs=("u", "v", "size", "u_rate"),
+        low=(-1.0, -1.0, 0.0, -0.5),
+        high=(1.0, 1.0, 0.4, 0.5),
+        centres=(5, 3, 3, 3),
+    ),
+)
+
+
+def reflected(observation: np.ndarray) -> np.ndarray:
+    """The same encounters seen in a mirror: the obstacle and the ownship on the other side."""
+    image = observation.copy()
+    image[:, MIRRORED] *= -1.0
+    return image
+
+
+def test_a_mirrored_agent_flies_the_mirror_image_of_an_encounter_as_its_mirror_image():
+    rng = np.random.default_rng(4)
+    agent = RBFActorCritic(MIRRORED_AGENT)
+    agent.actor.weights = rng.normal(size=agent.actor.weights.shape)
+    agent.critic.weights = rng.normal(size=agent.critic.weights.shape)
+    obs = rng.uniform(-1, 1, (50, len(STATE_FEATURES)))
+    action, image_action = agent.act(obs), agent.act(reflected(obs))
+    np.testing.assert_allclose(image_action[:, 0], -action[:, 0])  # the turn reversed
+    np.testing.assert_allclose(image_action[:, 1], action[:, 1])  # the same bank limit
+    np.testing.assert_allclose(agent.value(reflected(obs)), agent.value(obs))
+    assert np.abs(action[:, 0]).max() > 0.1  # not a policy that never turns
+
+
+def test_a_mirrored_agent_learns_from_one_side_what_to_do_on_the_other():
+    """Demonstrations of a pilot turning left, away from obstacles on the right: fitted to them,
+    the mirrored agent turns right, away, from an obstacle on the left it was never shown."""
+    rng = np.random.default_rng(5)
+    steps = 200
+    observations = rng.uniform(-1, 1, (steps + 1, len(STATE_FEATURES)))
+    observations[:, STATE_FEATURES.index("u")] = rng.uniform(0.1, 1.0, steps + 1)
+    observations[:, STATE_FEATURES.index("size")] = rng.uniform(0.0, 0.4, steps + 1)
+    actions = np.column_stack([np.full(steps, -0.6), np.full(steps, 0.8)])
+    demo = SimpleNamespace(observations=observations, actions=actions, rewards=np.zeros(steps))
+    agent = RBFActorCritic(MIRRORED_AGENT.model_copy(update={"ridge": 1e-3}))
+    agent.fit_demos([demo])
+    on_the_left = reflected(observations[:50])
+    np.testing.assert_allclose(agent.act(on_the_left), [[0.6, 0.8]] * 50, atol=0.05)
+    unmirrored = RBFActorCritic(MIRRORED_AGENT.model_copy(update={"mirrored": False}))
+    unmirrored.fit_demos([demo])
+    assert np.abs(unmirrored.act(on_the_left)[:, 0] - 0.6).mean() > 0.3  # it was never shown
 
 
 def test_a_file_that_is_not_a_policy_is_rejected_by_name(tmp_path):

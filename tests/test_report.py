@@ -360,4 +360,8 @@ def test_two_vision_agents_on_one_suite_are_told_apart_by_detector_and_policy():
     assert agent_label(geometric) == "vision (detector_motion, policy geometric)"
     modelled = shipped | {"sensor_model": "models/sensor_model_daa-half.npz"}
     assert agent_label(modelled) == "vision (sensor_model_daa-half)"
-    assert agent_label({"agent": "oracle", "policy": "runs/x/policy.npz"}) == "oracle"
+    assert (
+        agent_label({"agent": "oracle", "policy": "runs/x/policy.npz"}) == "oracle (policy policy)"
+    )
+    assert agent_label({"agent": "oracle", "policy": "models/rbf_ac_policy.npz"}) == "oracle"
+    assert agent_label({"agent": "sb3", "policy": "runs/ppo/policy.zip"}) == "sb3"

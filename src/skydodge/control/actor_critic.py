@@ -36,6 +36,14 @@ pilot's actions, so learning from demonstrations and learning online are one kin
 Learning from demonstrations (:meth:`RBFActorCritic.fit_demos`): ridge regression of the actor
 on the demonstrated actions and of the critic on their discounted returns; online learning then
 starts from there.
+
+Mirrored (``mirrored``): the encounter seen in a mirror — the obstacle on the other side, its
+bearing drifting the other way, the ownship banked and headed the other way — is the same
+problem with the turn reversed. A mirrored agent sees every state from the obstacle's side of
+the image (:func:`mirror`: the state of an obstacle left of centre is reflected, so that
+``ū ≥ 0``, and with it ``dū/dt``, the bank and the heading offset), and its heading action is
+reflected back. So a left and a right encounter teach it the same thing, and a drift of the
+bearing toward the centre has one sign whichever side the obstacle is on.
 """
 
 from __future__ import annotations
@@ -50,6 +58,7 @@ from pydantic import Field
 from skydodge.config import StrictModel
 from skydodge.control import ControlError, read_npz
 from skydodge.control.rbf import RBFConfig, RBFFeatures, RBFNetwork
+from skydodge.envs.avoid import STATE_FEATURES
 from skydodge.files import atomic_write_npz
 
 if TYPE_CHECKING:
@@ -57,6 +66,9 @@ if TYPE_CHECKING:
 
 ACTIONS = 2
 POLICY_KIND = "rbf-ac"
+U = STATE_FEATURES.index("u")
+# The observation's columns a mirror reverses (module docstring); the action's: the heading.
+MIRRORED = [STATE_FEATURES.index(name) for name in ("u", "u_rate", "bank", "heading")]
 
 
 class ActorCriticConfig(StrictModel):
@@ -72,6 +84,9 @@ class ActorCriticConfig(StrictModel):
         0.9, ge=0, lt=1, description="ρ: frame-to-frame correlation of the noise"
     )
     ridge: float = Field(0.1, ge=0, description="ridge of the fits to demonstrations")
+    mirrored: bool = Field(
+        False, description="see each state from the obstacle's side of the image (docstring)"
+    )
 
 
 def td_lambda_update(
@@ -111,6 +126,16 @@ def cacla_update(
         weights += lr / len(phi) * (phi[better].T @ error)
 
 
+def mirror(observation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Observations (N, 9) seen from the obstacle's side (module docstring), and that side
+    (N,): +1 where ``ū ≥ 0``, −1 where the mirror reversed them."""
+    observation = np.asarray(observation, dtype=float)
+    side = np.where(observation[:, U] < 0.0, -1.0, 1.0)
+    seen = observation.copy()
+    seen[:, MIRRORED] *= side[:, None]
+    return seen, side
+
+
 def discounted_returns(rewards: np.ndarray, gamma: float) -> np.ndarray:
     """``G_t = Σ_k γ^k r_{t+k}`` to the end of one episode."""
     returns = np.empty(len(rewards))
@@ -143,12 +168,28 @@ class RBFActorCritic:
         self.traces = np.zeros((num, self.features.size))
         self.noise = None
 
+    def phi(self, observation: np.ndarray) -> np.ndarray:
+        """The features (N, K) of observations (N, 9), seen from the obstacle's side when
+        mirrored: what both networks read."""
+        if self.config.mirrored:
+            observation = mirror(observation)[0]
+        return self.features(observation)
+
+    def oriented(self, action: np.ndarray, observation: np.ndarray) -> np.ndarray:
+        """The actions (N, 2) the networks gave for these observations, as flown: a mirrored
+        agent's heading turned back to the obstacle's side (module docstring)."""
+        if not self.config.mirrored:
+            return action
+        flown = np.array(action, dtype=float)
+        flown[:, 0] *= mirror(observation)[1]
+        return flown
+
     def mean(self, phi: np.ndarray) -> np.ndarray:
         return np.clip(self.actor.apply(phi), -1.0, 1.0)
 
     def act(self, observation: np.ndarray) -> np.ndarray:
         """The deterministic policy ``μ(s)`` (N, 2): what evaluation and the shipped policy fly."""
-        return self.mean(self.features(observation))
+        return self.oriented(self.mean(self.phi(observation)), observation)
 
     def explore(self, phi: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """``θᵀφ(s) + σ ε``, unclipped (module docstring); ε is white when ρ = 0."""
@@ -158,7 +199,7 @@ class RBFActorCritic:
         return self.actor.apply(phi) + self.config.exploration * self.noise
 
     def value(self, observation: np.ndarray) -> np.ndarray:
-        return self.critic(observation)[:, 0]
+        return self.critic.apply(self.phi(observation))[:, 0]
 
     # ---------------------------------------------------------- learning
     def learn(
@@ -197,7 +238,9 @@ class RBFActorCritic:
         returns = np.concatenate(
             [discounted_returns(demo.rewards, self.config.gamma) for demo in demos]
         )
-        phi = self.features(observations)
+        if self.config.mirrored:  # the pilot's actions as the networks give them
+            actions = actions * np.column_stack([mirror(observations)[1], np.ones(len(actions))])
+        phi = self.phi(observations)
         self.actor.fit(phi, actions, self.config.ridge)
         self.critic.fit(phi, returns[:, None], self.config.ridge)
 

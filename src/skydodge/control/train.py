@@ -284,14 +284,15 @@ def train_rbf(
                 evaluate_into(log, agent, suite, config, step, episodes)
             if saves.due(step):
                 save()
-            phi = agent.features(observation)
+            phi = agent.phi(observation)
             action = agent.explore(phi, rng)
-            observation, reward, terminated, truncated, infos = env.step(action)
+            flown = agent.oriented(action, observation)
+            observation, reward, terminated, truncated, infos = env.step(flown)
             ended = terminated | truncated
-            next_phi = agent.features(observation)
+            next_phi = agent.phi(observation)
             if ended.any():
                 final = np.stack(infos["final_obs"][ended])
-                next_phi[ended] = agent.features(final)
+                next_phi[ended] = agent.phi(final)
             agent.learn(phi, action, reward, next_phi, terminated, ended)
             step += config.num_envs
             if ended.any():

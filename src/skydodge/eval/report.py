@@ -499,11 +499,12 @@ def safety_section(results: Path, out: Path) -> Section:
 def agent_label(summary: dict) -> str:
     """The agent of a summary, with the vision agent's detector or sensor model where the
     summary names one, and its policy where it is not the shipped one (two vision agents on
-    one suite differ by these)."""
+    one suite differ by these; so do two oracles)."""
     details = [Path(sensing).stem for sensing in [summary.get("detector")] if sensing]
     details += [Path(model).stem for model in [summary.get("sensor_model")] if model]
     policy = summary.get("policy")
-    if summary["agent"] == "vision" and policy and Path(policy).name != SHIPPED_POLICY:
+    flies_shipped = summary["agent"] in ("vision", "oracle")  # by default; the others name theirs
+    if flies_shipped and policy and Path(policy).name != SHIPPED_POLICY:
         details.append(f"policy {Path(policy).stem}")
     return f"{summary['agent']} ({', '.join(details)})" if details else str(summary["agent"])
 
