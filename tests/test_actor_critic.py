@@ -15,7 +15,7 @@ from skydodge.control.actor_critic import (
 )
 from skydodge.control.baselines import load_policy
 from skydodge.control.rbf import RBFConfig
-from skydodge.control.train import TrainConfig, train
+from skydodge.control.train import TrainConfig, train, training_env
 from skydodge.envs.avoid import STATE_FEATURES
 
 
@@ -201,3 +201,22 @@ def test_resume_refuses_a_different_run_and_a_fresh_run_refuses_an_old_folder(tm
         train(tiny_run(800), tmp_path)
     with pytest.raises(ControlError, match="nothing to resume"):
         train(tiny_run(800), tmp_path / "empty", resume=True)
+
+
+def test_a_run_through_the_sensor_model_learns_from_its_observations_and_resumes_exactly(
+    tmp_path,
+):
+    """``observer = "sensor-model"``: the learner sees the chain's observations (its
+    checkpoint keeps the model's state mid-flight, so a resumed run is the same run)."""
+    env = training_env().with_camera("daa-half")
+    sensed = {"observer": "sensor-model", "env": env}
+    whole = train(tiny_run(1600, **sensed), tmp_path / "whole")
+    train(tiny_run(800, **sensed), tmp_path / "split")
+    split = train(tiny_run(1600, **sensed), tmp_path / "split", resume=True)
+    np.testing.assert_array_equal(
+        RBFActorCritic.load(whole).actor.weights, RBFActorCritic.load(split).actor.weights
+    )
+    true = train(tiny_run(1600, env=env), tmp_path / "true")
+    assert not np.array_equal(  # the same encounters, observed otherwise
+        RBFActorCritic.load(whole).actor.weights, RBFActorCritic.load(true).actor.weights
+    )

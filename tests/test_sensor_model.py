@@ -271,3 +271,40 @@ def test_an_mcb_run_refuses_what_it_cannot_honour_in_one_line(tmp_path):
         outcome = CliRunner().invoke(app, base + extra)  # main() prints it as one line, exit 2
         assert isinstance(outcome.exception, EvalError) and says in str(outcome.exception)
     assert not (tmp_path / "r.blocks").exists()
+
+
+def test_a_training_env_through_the_sensor_model_observes_what_the_chain_would_give():
+    """The same encounters with and without the model: the rewards are the true state's, the
+    first observation sees nothing, the tracked ones carry the chain's error, and a seed
+    fixes them all."""
+    from skydodge.envs.avoid import STATE_FEATURES
+    from skydodge.envs.vector import AvoidVectorEnv
+    from skydodge.sim.encounters import GeneratorConfig
+
+    visible, u = STATE_FEATURES.index("visible"), STATE_FEATURES.index("u")
+    config = EnvConfig(generator=GeneratorConfig(colliding_fraction=1.0)).with_camera("daa-half")
+
+    def sensed_env():
+        model = load_for_env(None, config)
+        return AvoidVectorEnv(16, config, sensor=SensorObserver(model, config.frame_rate_hz))
+
+    sensed, twin, true = sensed_env(), sensed_env(), AvoidVectorEnv(16, config)
+    first, _ = sensed.reset(seed=3)
+    np.testing.assert_array_equal(first, twin.reset(seed=3)[0])
+    truth, _ = true.reset(seed=3)
+    assert not first[:, visible].any() and truth[:, visible].any()  # nothing tracked yet
+    np.testing.assert_array_equal(first[:, visible + 1 :], truth[:, visible + 1 :])  # the INS's
+    errors = []
+    for _ in range(200):
+        action = np.zeros((16, 2))
+        observed, reward, terminated, truncated, _ = sensed.step(action)
+        np.testing.assert_array_equal(observed, twin.step(action)[0])
+        truth, true_reward, *_ = true.step(action)
+        np.testing.assert_array_equal(reward, true_reward)
+        if (terminated | truncated).any():
+            break  # the next episodes are drawn after the sensor's seeds: no longer twins
+        both = (observed[:, visible] > 0.5) & (truth[:, visible] > 0.5)
+        errors += list(observed[both, u] - truth[both, u])
+    assert len(errors) > 100  # tracks were confirmed
+    typical = np.median(np.abs(errors))  # (the largest are clutter tracks shown instead)
+    assert 0 < typical < 0.02  # the chain's error on the obstacle's bearing: not zero, small

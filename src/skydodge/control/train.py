@@ -79,6 +79,11 @@ class TrainConfig(StrictModel):
     eval_suite: str = Field("validation", description="suite name or file")
     checkpoint_every: int = Field(10_000, ge=1)
     demos: str | None = Field(None, description="folder of demonstrations (rbf-ac only)")
+    observer: Literal["truth", "sensor-model"] = Field(
+        "truth",
+        description="what the learner observes: the true state, or what the camera chain would "
+        "give (the shipped sensor model of env's camera; the reward stays the true state's)",
+    )
     agent: ActorCriticConfig = Field(default_factory=ActorCriticConfig)
     env: EnvConfig = Field(default_factory=training_env)
 
@@ -86,6 +91,16 @@ class TrainConfig(StrictModel):
         """Is ``other`` this run, perhaps with a larger budget?"""
         budget = {"steps", "max_episodes"}
         return self.model_dump(exclude=budget) == other.model_dump(exclude=budget)
+
+
+def training_vector_env(config: TrainConfig) -> AvoidVectorEnv:
+    """The run's parallel encounters, observed as ``config.observer`` says."""
+    sensor = None
+    if config.observer == "sensor-model":
+        from skydodge.perception.sensor_model.model import SensorObserver, load_for_env
+
+        sensor = SensorObserver(load_for_env(None, config.env), config.env.frame_rate_hz)
+    return AvoidVectorEnv(config.num_envs, config.env, sensor=sensor)
 
 
 class RunLog:
@@ -247,7 +262,7 @@ def train_rbf(
         evals = Schedule(config.eval_every, state["next_eval"])
         saves = Schedule(config.checkpoint_every, state["next_checkpoint"])
     else:
-        env = AvoidVectorEnv(config.num_envs, config.env)
+        env = training_vector_env(config)
         agent, rng = RBFActorCritic(config.agent), np.random.default_rng(config.seed)
         step = episodes = 0
         if demos:
@@ -335,7 +350,7 @@ def train_sb3(config: TrainConfig, out: Path, resume: bool, progress: bool) -> P
             ended = infos["_final_info"]
             counts["episodes"] += log.episodes(step, counts["episodes"], infos["final_info"], ended)
 
-    venv = sb3.SB3VecEnv(AvoidVectorEnv(config.num_envs, config.env), on_step)
+    venv = sb3.SB3VecEnv(training_vector_env(config), on_step)
     board = out / "tensorboard" / "sb3"
     if state:
         model = sb3.ALGORITHMS[config.algo].load(

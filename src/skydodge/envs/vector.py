@@ -16,12 +16,20 @@ observation is the new episode's first, and the final observation and info of th
 Random encounters come from a pool drawn at reset (``pool_size`` draws from the seed): drawing a
 visible encounter takes a fraction of a millisecond, far more than a step, so the pool keeps
 autoresets cheap while the seed still fixes every episode.
+
+A :class:`Sensor` (the sensor model's observer, ``perception/sensor_model/``) may stand between
+the true state and the learner: then every observation, the final ones included, is what the
+camera chain would have given, drawn from a seed per episode, while the reward stays the true
+state's (the method's reward is built from the obstacle's image state, which the simulator
+knows). A new episode's first observation is the chain's before any track: nothing seen.
 """
 
 from __future__ import annotations
 
 import itertools
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import fields
+from typing import Protocol
 
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
@@ -30,9 +38,25 @@ from gymnasium.vector.utils import batch_space
 from skydodge.envs.avoid import AvoidTask, EnvConfig
 from skydodge.errors import EnvError
 from skydodge.sim.encounters import EncounterSpec
+from skydodge.sim.world import Truth
 
 MIN_SHARD = 1024  # below this a thread costs more than it saves
 DEFAULT_THREADS = 2
+
+
+class Sensor(Protocol):
+    """The true observations in, what a sensor would give out (module docstring)."""
+
+    def reset(self, seeds) -> None: ...
+
+    def restart(self, rows: np.ndarray, seeds) -> None:
+        """New episodes at ``rows``, each drawing from its seed."""
+
+    def observe_truth(self, state: np.ndarray, truth: Truth, active: np.ndarray) -> np.ndarray:
+        """One frame of every episode: the true observations (N, 9) → the sensed ones."""
+
+    def unseen(self, state: np.ndarray) -> np.ndarray:
+        """The sensed observation of episodes that have seen nothing yet (their first)."""
 
 
 class AvoidVectorEnv(VectorEnv):
@@ -46,6 +70,7 @@ class AvoidVectorEnv(VectorEnv):
         config: EnvConfig | None = None,
         pool_size: int = 512,
         threads: int | None = None,
+        sensor: Sensor | None = None,
     ) -> None:
         if num_envs < 1:
             raise EnvError(f"num_envs must be at least 1, got {num_envs}")
@@ -65,6 +90,7 @@ class AvoidVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
         self._pool: list[EncounterSpec] = []
+        self.sensor = sensor
 
     def _map(self, function, *per_shard):
         """Run ``function(task, *args)`` on every shard, in threads when there are several."""
@@ -83,7 +109,20 @@ class AvoidVectorEnv(VectorEnv):
         observation = np.concatenate(self._map(AvoidTask.reset, specs))
         self.episode_return = np.zeros(self.num_envs)
         self.episode_length = np.zeros(self.num_envs, dtype=np.int64)
+        if self.sensor is not None:
+            self.sensor.reset(self._sensor_seeds(self.num_envs))
+            observation = self.sensor.unseen(observation)
         return observation, {}
+
+    def _sensor_seeds(self, count: int) -> list[int]:
+        return [int(seed) for seed in self.np_random.integers(1 << 62, size=count)]
+
+    def _truth(self) -> Truth:
+        """The obstacles' truth of every shard's encounters, in row order."""
+        truths = [task.world.truth() for task in self.tasks]
+        return Truth(
+            **{f.name: np.concatenate([getattr(t, f.name) for t in truths]) for f in fields(Truth)}
+        )
 
     def _draw(self, count: int) -> list[EncounterSpec]:
         if self.tasks[0].suite is not None:
@@ -96,6 +135,9 @@ class AvoidVectorEnv(VectorEnv):
         observation, reward, terminated, truncated, goal = (
             np.concatenate(r) for r in zip(*results, strict=True)
         )
+        if self.sensor is not None:
+            every = np.ones(self.num_envs, bool)
+            observation = self.sensor.observe_truth(observation, self._truth(), every)
         self.episode_return += reward
         self.episode_length += 1
         ended = terminated | truncated
@@ -107,6 +149,10 @@ class AvoidVectorEnv(VectorEnv):
                 local = np.flatnonzero(ended[rows])
                 if local.size:
                     observation[rows][local] = task.reset(self._draw(local.size), rows=local)
+            if self.sensor is not None:
+                restarted = np.flatnonzero(ended)
+                self.sensor.restart(restarted, self._sensor_seeds(len(restarted)))
+                observation[restarted] = self.sensor.unseen(observation[restarted])
             self.episode_return[ended] = 0.0
             self.episode_length[ended] = 0
         return observation, reward, terminated, truncated, infos

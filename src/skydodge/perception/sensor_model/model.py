@@ -229,18 +229,37 @@ class SensorObserver:
     def reset(self, seeds) -> None:
         num = len(seeds)
         self.seconds = 0.0
-        self.seeds = np.array([int(seed) % 2**64 for seed in seeds], np.uint64)
         self.frame = 0
+        self.seeds = np.zeros(num, np.uint64)
         self.tracked = np.zeros(num, bool)
         self.age = np.zeros(num, int)  # frames since the track's acquisition
-        self.untracked = np.full(num, 10**9)  # frames since the obstacle was last tracked
+        self.untracked = np.zeros(num, int)  # frames since the obstacle was last tracked
         self.in_view_run = np.zeros(num, int)  # frames the target has been in view
         self.z = np.zeros((num, IMAGE_FEATURES))
-        self.clutter = np.full(num, -1)  # the clutter track replayed, −1 for none
+        self.clutter = np.zeros(num, int)  # the clutter track replayed, −1 for none
         self.clutter_step = np.zeros(num, int)
         self.ids = np.zeros(num, int)  # tracks begun so far: the next id
-        self.track_id = np.full(num, -1)
+        self.track_id = np.zeros(num, int)
         self.exit_uv = np.zeros((num, 2))
+        self.restart(np.arange(num), seeds)
+
+    def restart(self, rows: np.ndarray, seeds) -> None:
+        """New encounters at ``rows``, each drawing from its seed, the others flying on (a
+        training env's autoreset, ``envs/vector.py``): the rows' state as at a reset."""
+        self.seeds[rows] = [int(seed) % 2**64 for seed in seeds]
+        self.tracked[rows], self.age[rows], self.untracked[rows] = False, 0, 10**9
+        self.in_view_run[rows], self.z[rows] = 0, 0.0
+        self.clutter[rows], self.clutter_step[rows] = -1, 0
+        self.ids[rows], self.track_id[rows], self.exit_uv[rows] = 0, -1, 0.0
+
+    def unseen(self, state: np.ndarray) -> np.ndarray:
+        """The observation of encounters at their first frame, before the chain has had the
+        frames a track needs to be confirmed (``confirm_hits``): nothing seen, the ownship's
+        own bank and heading. (What a first frame gives in a rollout, bar a clutter track
+        born in it.)"""
+        observation = np.zeros_like(state)
+        observation[:, VISIBLE + 1 :] = state[:, VISIBLE + 1 :]
+        return observation
 
     def keep(self, rows: np.ndarray) -> None:
         """Go on with the encounters at ``rows`` only (a rollout's compaction)."""
