@@ -5,6 +5,7 @@ import pytest
 
 from skydodge import rollout
 from skydodge.control.baselines import geometric_rule
+from skydodge.control.engage import EngagedPolicy
 from skydodge.control.evaluate import evaluate
 from skydodge.envs.avoid import EnvConfig
 from skydodge.eval.runner import RunConfig, agent_and_renderer, encounter_seeds, run_suite
@@ -110,6 +111,29 @@ def test_dropping_the_ended_encounters_from_the_batch_changes_no_outcome(
     for name, value in vars(whole).items():
         if isinstance(value, np.ndarray):
             np.testing.assert_array_equal(getattr(compacted, name), value, err_msg=name)
+
+
+class WithoutKeep:
+    """A memoryless policy that cannot drop rows (as SB3's: ``control/sb3.py``)."""
+
+    def reset(self, num):
+        pass
+
+    def act(self, observation):
+        return np.tile([0.5, 1.0], (len(observation), 1))
+
+
+def test_an_agent_whose_policy_cannot_drop_rows_flies_its_whole_batch():
+    """Wrapped in the collision-course judgement, the policy without ``keep`` keeps the agent
+    from compacting (the judgement alone could): it flies, every frame of every row."""
+    specs = generate_suite("mc", 6, 4).encounters
+    seeds = [encounter_seeds(4, index) for index in range(6)]
+    agent = StateAgent(EngagedPolicy(WithoutKeep(), FLOWN.frame_rate_hz))
+    assert not agent.keeps_rows
+    assert StateAgent(EngagedPolicy(geometric_rule(10.0), FLOWN.frame_rate_hz)).keeps_rows
+    flight = fly(agent, specs, seeds, FLOWN)
+    assert flight.encounter_frames == 6 * round(flight.duration.max() * FLOWN.frame_rate_hz)
+    assert np.isfinite(flight.engaged).any()  # it engaged the policy, which turned
 
 
 def test_training_evaluations_and_the_eval_runner_fly_the_same_encounters_alike():

@@ -249,7 +249,7 @@ class VisionAgent:
 
     @property
     def keeps_rows(self) -> bool:
-        return keeps_rows(self.observer) and self.policy.keeps_rows
+        return keeps_rows(self.observer) and keeps_rows(self.policy)
 
     def keep(self, rows: np.ndarray) -> None:
         self.observer.keep(rows)

@@ -14,10 +14,10 @@ How a batch is flown
     (when ``config.terminate_on_nmac``) at an NMAC; its outcome is taken at the step it ended,
     and the others fly on. Rows never mix: row ``i``'s flight depends only on row ``i``.
 
-    Encounters end at very different times (a batch of Monte Carlo encounters flies a median
-    half of its longest), so once a quarter of the batch has ended the rows still flying are
-    kept and the others dropped, by the task and the agent alike (their ``keep``): the batch
-    shrinks as it flies, instead of stepping finished encounters to the end of the longest.
+    Encounters end at very different times (a Monte Carlo encounter flies, on average, half
+    as long as its batch's longest), so once a quarter of the batch has ended, the rows still
+    flying are kept and the others dropped, by the task and the agent alike (their ``keep``):
+    the batch shrinks as it flies, instead of stepping finished encounters to the end.
     Only agents that can drop rows are compacted (``pipeline.Agent``), and never a rendered
     or hooked flight, whose frames and hook are indexed by the batch's rows.
 

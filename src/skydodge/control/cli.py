@@ -79,12 +79,30 @@ def compare_command(
         "docs/results/learning/learning_curves.png"
     ),
     jobs: Annotated[int, typer.Option(min=1, help="Runs in parallel (processes).")] = 2,
+    config: Annotated[
+        Path | None,
+        typer.Option(
+            help="TOML file with a TrainConfig every run starts from (its algo, seed, "
+            "budget and demos are the comparison's)."
+        ),
+    ] = None,
 ) -> None:
     """Every algorithm for every seed on the same budget: learning curves and steps to 90%."""
+    from skydodge.config import load_toml
     from skydodge.control.compare import LABELS, compare
+    from skydodge.control.train import TrainConfig
 
+    base = load_toml(TrainConfig, config) if config else None
     summary = compare(
-        out, demos, seeds or [0, 1, 2], steps, algos or list(LABELS), figure, jobs, progress=True
+        out,
+        demos,
+        seeds or [0, 1, 2],
+        steps,
+        algos or list(LABELS),
+        figure,
+        jobs,
+        base=base,
+        progress=True,
     )
     table = Table(title=f"policy compare ({summary['steps']} steps, seeds {summary['seeds']})")
     for column in ("run", "steps to 90% (per seed)", "median", "ratio to rbf-ac+demos", "final"):

@@ -38,7 +38,7 @@ import numpy as np
 from pydantic import Field
 
 from skydodge.config import StrictModel
-from skydodge.control.policy import Policy
+from skydodge.control.policy import Policy, keeps_rows
 from skydodge.envs.avoid import STATE_FEATURES
 
 AXES = {"u": STATE_FEATURES.index("u"), "v": STATE_FEATURES.index("v")}
@@ -105,6 +105,10 @@ class EngagedPolicy:
         # The last judge_frames + 1 observations, newest first; nothing in view before the start.
         self.seen = np.zeros((self.judge_frames + 1, num, len(STATE_FEATURES)))
         self.engaged = np.zeros(num, bool)
+
+    @property
+    def keeps_rows(self) -> bool:
+        return keeps_rows(self.policy)
 
     def keep(self, rows: np.ndarray) -> None:
         """Go on with the episodes at ``rows`` only (``policy.py``)."""

@@ -26,6 +26,9 @@ class Policy(Protocol):
     def act(self, observation: np.ndarray) -> np.ndarray: ...
 
 
-def keeps_rows(*components: object) -> bool:
-    """Whether every one of these batched components (policies, observers) can drop rows."""
-    return all(callable(getattr(component, "keep", None)) for component in components)
+def keeps_rows(component: object) -> bool:
+    """Whether a batched component (a policy, an observer, an agent) can drop rows: one that
+    wraps another says so itself (its ``keeps_rows``: as the wrapped one can), any other by
+    having ``keep``."""
+    declared = getattr(component, "keeps_rows", None)
+    return declared if isinstance(declared, bool) else callable(getattr(component, "keep", None))
