@@ -82,7 +82,8 @@ class TrainConfig(StrictModel):
     observer: Literal["truth", "sensor-model"] = Field(
         "truth",
         description="what the learner observes: the true state, or what the camera chain would "
-        "give (the shipped sensor model of env's camera; the reward stays the true state's)",
+        "give (the shipped sensor model of env's camera); the reward, and the evaluations on "
+        "eval_suite, stay the true state's",
     )
     agent: ActorCriticConfig = Field(default_factory=ActorCriticConfig)
     env: EnvConfig = Field(default_factory=training_env)
