@@ -62,6 +62,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from skydodge.control.policy import keeps_rows
 from skydodge.envs.avoid import AvoidTask, EnvConfig
 from skydodge.errors import SkydodgeError
 from skydodge.geometry import wrap_angle
@@ -156,7 +157,7 @@ def fly(
     agent.reset([agent_seed for agent_seed, _ in seeds])
     camera = None if renderer is None else _Camera(renderer, seeds, config)
     outcomes = _Outcomes(world, config)
-    compacting = renderer is None and on_frame is None and getattr(agent, "keeps_rows", False)
+    compacting = renderer is None and on_frame is None and keeps_rows(agent)
     step_into = None  # (reward, terminated, truncated, goal) of the step into this frame
     encounter_frames = 0
     while stop is None or not stop():

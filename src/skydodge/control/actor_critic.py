@@ -126,14 +126,16 @@ def cacla_update(
         weights += lr / len(phi) * (phi[better].T @ error)
 
 
-def mirror(observation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Observations (N, 9) seen from the obstacle's side (module docstring), and that side
-    (N,): +1 where ``ū ≥ 0``, −1 where the mirror reversed them."""
-    observation = np.asarray(observation, dtype=float)
-    side = np.where(observation[:, U] < 0.0, -1.0, 1.0)
-    seen = observation.copy()
-    seen[:, MIRRORED] *= side[:, None]
-    return seen, side
+def obstacle_side(observation: np.ndarray) -> np.ndarray:
+    """(N,): +1 where the obstacle is right of the image centre or on it (``ū ≥ 0``), −1 left."""
+    return np.where(np.asarray(observation)[:, U] < 0.0, -1.0, 1.0)
+
+
+def mirror(observation: np.ndarray) -> np.ndarray:
+    """Observations (N, 9) seen from the obstacle's side (module docstring)."""
+    seen = np.array(observation, dtype=float)
+    seen[:, MIRRORED] *= obstacle_side(seen)[:, None]
+    return seen
 
 
 def discounted_returns(rewards: np.ndarray, gamma: float) -> np.ndarray:
@@ -172,7 +174,7 @@ class RBFActorCritic:
         """The features (N, K) of observations (N, 9), seen from the obstacle's side when
         mirrored: what both networks read."""
         if self.config.mirrored:
-            observation = mirror(observation)[0]
+            observation = mirror(observation)
         return self.features(observation)
 
     def oriented(self, action: np.ndarray, observation: np.ndarray) -> np.ndarray:
@@ -181,7 +183,7 @@ class RBFActorCritic:
         if not self.config.mirrored:
             return action
         flown = np.array(action, dtype=float)
-        flown[:, 0] *= mirror(observation)[1]
+        flown[:, 0] *= obstacle_side(observation)
         return flown
 
     def mean(self, phi: np.ndarray) -> np.ndarray:
@@ -239,7 +241,9 @@ class RBFActorCritic:
             [discounted_returns(demo.rewards, self.config.gamma) for demo in demos]
         )
         if self.config.mirrored:  # the pilot's actions as the networks give them
-            actions = actions * np.column_stack([mirror(observations)[1], np.ones(len(actions))])
+            actions = actions * np.column_stack(
+                [obstacle_side(observations), np.ones(len(actions))]
+            )
         phi = self.phi(observations)
         self.actor.fit(phi, actions, self.config.ridge)
         self.critic.fit(phi, returns[:, None], self.config.ridge)
